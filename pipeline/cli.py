@@ -1,0 +1,146 @@
+"""The `manirep` command line. DVC stages in `stages/` call these same commands."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from functools import wraps
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+app = typer.Typer(
+    help="manirep: which visual representation (global, dense, slots) makes manipulation policies "
+    "learn and generalise best. Stages run through `dvc repro`; these commands run one piece.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+ParamsOption = Annotated[Path, typer.Option("--params", "-p", help="The params file to read.")]
+
+
+def clear_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn expected failures (bad input, bad stores) into a one-line message and exit code 2."""
+    from pipeline.config import ConfigError
+    from pipeline.registry import UnknownNameError
+    from pipeline.storage import StoreError
+
+    expected = (ConfigError, UnknownNameError, StoreError, FileExistsError, ValueError, KeyError)
+
+    @wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except expected as error:
+            typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(code=2) from None
+
+    return run
+
+
+def write_metrics(path: Path | None, metrics: dict[str, Any]) -> None:
+    """Write a metrics JSON (for `dvc metrics show`)."""
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(metrics, indent=2) + "\n")
+
+
+@app.command()
+@clear_errors
+def render(
+    suite: Annotated[str, typer.Option(help="Suite whose `render.<suite>` section to use.")] = "metaworld",
+    params: ParamsOption = Path("params.yaml"),
+    out: Annotated[Path | None, typer.Option(help="Store path [default: data/demos/<suite>].")] = None,
+    previews: Annotated[
+        Path | None, typer.Option(help="Folder for one contact sheet per task [default: data/previews/<suite>].")
+    ] = None,
+    metrics: Annotated[Path | None, typer.Option(help="Where to write the run summary JSON.")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing store once the new one is done.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Render scripted-expert demonstrations into a demo store (resumes an interrupted run)."""
+    from pipeline.config import load_params
+    from pipeline.demos.preview import write_contact_sheets
+    from pipeline.demos.reader import DemoStore
+    from pipeline.demos.render import render_demos
+    from pipeline.envs import SUITES
+
+    cfg = load_params(params).render
+    SUITES.get(suite)
+    if suite not in cfg:
+        raise ValueError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
+    out = out or Path("data/demos") / suite
+    summary = render_demos(suite, cfg[suite], out, scenes_for(suite, cfg[suite]), overwrite, progress)
+    sheets = write_contact_sheets(DemoStore(out), previews or Path("data/previews") / suite)
+    typer.echo(
+        f"{summary.episodes} episodes ({summary.rendered_episodes} rendered now), "
+        f"{summary.frames} steps, {summary.retries} retries, "
+        f"{summary.steps_per_second:.1f} steps/s -> {out}; contact sheets: {sheets[0].parent}"
+    )
+    write_metrics(metrics, summary.as_dict())
+
+
+def scenes_for(suite: str, cfg: Any) -> Any:
+    """The scene factory of the render section's condition (None for the clean scene)."""
+    if cfg.condition == "id":
+        return None
+    raise ValueError(f"unknown condition {cfg.condition!r}; known: id")
+
+
+@app.command()
+@clear_errors
+def preview(
+    store: Annotated[Path, typer.Argument(help="A demo store.")],
+    out: Annotated[Path, typer.Option(help="Folder for the PNGs.")] = Path("previews"),
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes (rows) per task.")] = 4,
+    steps: Annotated[int, typer.Option(min=2, help="Steps (columns) per episode.")] = 8,
+) -> None:
+    """Write one contact sheet PNG per task of a demo store."""
+    from pipeline.demos.preview import write_contact_sheets
+    from pipeline.demos.reader import DemoStore
+
+    for path in write_contact_sheets(DemoStore(store), out, episodes, steps):
+        typer.echo(path)
+
+
+@app.command()
+@clear_errors
+def info(store: Annotated[Path, typer.Argument(help="A demo store.")]) -> None:
+    """Describe a demo store: what made it, its episodes per task, its arrays."""
+    from pipeline.demos.reader import DemoStore
+
+    demos = DemoStore(store)
+    request = demos.request
+    typer.echo(f"{store}: {demos.n_episodes} episodes, {demos.n_frames} steps, schema {demos.attrs['schema']}")
+    typer.echo(f"suite {request['suite']}, cameras {request['cameras']}, {request['resolution']} px, "
+               f"quality {request['quality']}, condition {request['condition']}")  # fmt: skip
+    for task in demos.tasks:
+        picks = demos.episodes_of(task)
+        lengths = demos.episodes["length"][picks]
+        typer.echo(f"  {task:24s} {len(picks):4d} episodes, mean length {lengths.mean():6.1f}")
+    for name in demos.array_names():
+        array = demos.array(name)
+        typer.echo(f"  {name:24s} {array.dtype} {array.shape}")
+    typer.echo(f"fingerprint {demos.fingerprint}")
+
+
+@app.command()
+@clear_errors
+def tasks(suite: Annotated[str, typer.Option(help="A registered suite.")] = "metaworld") -> None:
+    """List the tasks and cameras of a suite."""
+    from pipeline.envs import SUITES
+
+    found = SUITES.get(suite)
+    typer.echo("tasks: " + " ".join(found.tasks()))
+    typer.echo("cameras: " + " ".join(found.cameras))
+
+
+def main() -> None:
+    """Entry point for `python -m pipeline.cli`."""
+    app(prog_name="manirep")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

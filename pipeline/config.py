@@ -1,0 +1,207 @@
+"""`params.yaml`, read through one frozen dataclass per section.
+
+Every mapping is checked when it is built: an unknown or mistyped key is an error that names the key
+and the allowed ones, and each section's `__post_init__` checks values and says what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+import yaml
+
+C = TypeVar("C")
+
+
+class ConfigError(ValueError):
+    """A params file or section that does not match its dataclass."""
+
+
+def _describe(value: Any) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    """Check `value` against the type `hint` and convert lists to tuples and nested mappings."""
+    origin = get_origin(hint)
+    if hint is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for option in get_args(hint):
+            if option is type(None) and value is None:
+                return None
+            try:
+                return _coerce(value, option, where)
+            except ConfigError as error:
+                errors.append(str(error))
+        raise ConfigError(f"{where}: {_describe(value)} matches none of {hint}")
+    if origin is Literal:
+        allowed = get_args(hint)
+        if value not in allowed:
+            raise ConfigError(f"{where}: {_describe(value)} is not one of {list(allowed)}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}: expected a list, got {_describe(value)}")
+        args = get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"{where}: expected {len(args)} items, got {_describe(value)}")
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {_describe(value)}")
+        key_type, value_type = get_args(hint)
+        return {
+            _coerce(k, key_type, where): _coerce(v, value_type, f"{where}.{k}")
+            for k, v in value.items()
+        }
+    if dataclasses.is_dataclass(hint):
+        return from_mapping(hint, value, where)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {_describe(value)}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {_describe(value)}")
+        return value
+    if hint in (str, bool):
+        if not isinstance(value, hint):
+            raise ConfigError(f"{where}: expected {hint.__name__}, got {_describe(value)}")
+        return value
+    raise TypeError(f"{where}: unsupported config type {hint}")
+
+
+def from_mapping(cls: type[C], data: Any, where: str = "") -> C:
+    """Build the frozen dataclass `cls` from a YAML mapping, refusing unknown keys."""
+    where = where or cls.__name__
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {_describe(data)}")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {unknown}; allowed keys: {sorted(fields)}"
+        )
+    hints = typing.get_type_hints(cls)
+    kwargs = {name: _coerce(data[name], hints[name], f"{where}.{name}") for name in data}
+    missing = [
+        name
+        for name, f in fields.items()
+        if name not in kwargs
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ConfigError(f"{where}: missing required key(s) {missing}")
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as error:
+        if isinstance(error, ConfigError):
+            raise
+        raise ConfigError(f"{where}: {error}") from error
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file that must hold a mapping at the top."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"params file {str(path)!r} does not exist")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top, got {_describe(data)}")
+    return data
+
+
+def to_mapping(obj: Any) -> Any:
+    """A dataclass (possibly nested) as plain YAML/JSON-ready data."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [to_mapping(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_mapping(v) for k, v in obj.items()}
+    return obj
+
+
+PAPER_METAWORLD_TASKS: tuple[str, ...] = (
+    "assembly", "bin-picking", "button-press", "disassemble", "drawer-open",
+    "hammer", "pick-place-wall", "shelf-place", "stick-pull", "stick-push",
+)  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderConfig:
+    """The render stage of one suite: scripted-expert demonstrations, rendered per camera."""
+
+    tasks: tuple[str, ...] = PAPER_METAWORLD_TASKS
+    """Task names of the suite (MetaWorld v3, with or without the '-v3' suffix)."""
+    demos_per_task: int = 10
+    """Successful demonstrations kept per task."""
+    cameras: tuple[str, ...] = ("corner2",)
+    """Cameras rendered at every step, one frame each."""
+    resolution: tuple[int, int] = (128, 128)
+    """Image height and width in pixels."""
+    quality: Literal["fast", "balanced", "default"] = "fast"
+    """fast: no shadows, anti-aliasing or reflections; balanced: reflections; default: the suite's look."""
+    segmentation: bool = True
+    """Also store a ground-truth entity-id map per camera and step."""
+    seed: int = 0
+    """Base seed; (task, index) always gives the same episode for one base seed."""
+    max_attempts: int = 10
+    """Fresh seeds tried per demonstration before giving up on a task."""
+    horizon: int = 500
+    """Step cap per episode (MetaWorld's own limit is 500)."""
+    post_success_steps: int = 0
+    """Steps kept after the first success."""
+    condition: str = "id"
+    """Visual condition of the scene (see `manirep conditions`)."""
+    pool: Literal["train", "eval"] = "train"
+    """Which value pool of the condition demonstrations draw from."""
+    chunk_frames: int = 32
+    """Frames per Zarr chunk."""
+    shard_frames: int = 512
+    """Frames per Zarr shard (one file); a multiple of chunk_frames."""
+
+    def __post_init__(self) -> None:
+        positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.post_success_steps < 0:
+            raise ValueError(f"post_success_steps must be >= 0, got {self.post_success_steps}")
+        if min(self.resolution) <= 0:
+            raise ValueError(f"resolution must be positive, got {list(self.resolution)}")
+        if not self.tasks:
+            raise ValueError("tasks must name at least one task")
+        if len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"tasks repeat: {list(self.tasks)}")
+        if self.shard_frames % self.chunk_frames:
+            raise ValueError(
+                f"shard_frames ({self.shard_frames}) must be a multiple of chunk_frames "
+                f"({self.chunk_frames})"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """The whole `params.yaml`: one field per section."""
+
+    render: dict[str, RenderConfig] = dataclasses.field(
+        default_factory=lambda: {"metaworld": RenderConfig()}
+    )
+    """Render settings per suite (the key is the suite name, e.g. metaworld)."""
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Read and check `params.yaml`."""
+    return from_mapping(Params, read_yaml(path), where=str(path))

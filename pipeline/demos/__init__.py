@@ -1,0 +1,1 @@
+"""Demonstration stores: schema, resumable atomic writer, reader and window sampler."""

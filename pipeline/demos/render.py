@@ -1,0 +1,253 @@
+"""The render job: N successful scripted-expert demonstrations per task into a demo store.
+
+Each demonstration is tried with seeds from `seed_for("demo", base, task, index, attempt)`; a
+failed try is counted and retried with the next attempt's seed. A try runs the expert once without
+rendering (cheap), and only a successful one is replayed with rendering (the episode of a seed is
+bit-identical across runs), so failures never cost render time.
+Shape legend: L episode length, H, W image size, S state, P proprio, A action.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from pipeline.config import RenderConfig, to_mapping
+from pipeline.demos.schema import SCHEMA, demo_arrays
+from pipeline.demos.writer import StoreWriter
+from pipeline.envs.base import SUITES, Env, RenderSettings
+from pipeline.seeding import seed_for
+
+
+
+class SceneFactory(Protocol):
+    """How the scene of an episode is chosen and built (the visual condition plugs in here)."""
+
+    def draw(self, task: str, seed: int) -> str:
+        """The condition value of the episode of `seed`, as JSON text."""
+        ...
+
+    def build(self, task: str, value: str) -> Env:
+        """An env of `task` whose scene shows `value`."""
+        ...
+
+
+class CleanScene:
+    """The suite's own scene, unchanged."""
+
+    def __init__(self, suite_name: str, settings: RenderSettings) -> None:
+        self.suite = SUITES.get(suite_name)
+        self.settings = settings
+
+    def draw(self, task: str, seed: int) -> str:
+        return "{}"
+
+    def build(self, task: str, value: str) -> Env:
+        return self.suite.make(task, self.settings)
+
+
+class EnvCache:
+    """Keeps the last env built and reuses it while task and scene value stay the same."""
+
+    def __init__(self, scenes: SceneFactory) -> None:
+        self.scenes = scenes
+        self._key: tuple[str, str] | None = None
+        self._env: Env | None = None
+
+    def get(self, task: str, value: str) -> Env:
+        if self._key != (task, value):
+            self.close()
+            self._env, self._key = self.scenes.build(task, value), (task, value)
+        return self._env
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+        self._env, self._key = None, None
+
+
+@dataclass(frozen=True)
+class RenderSummary:
+    """What a render run did."""
+
+    episodes: int
+    rendered_episodes: int
+    frames: int
+    retries: int
+    seconds: float
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "episodes": self.episodes,
+            "rendered_episodes": self.rendered_episodes,
+            "frames": self.frames,
+            "retries": self.retries,
+            "seconds": round(self.seconds, 2),
+            "frames_per_second": round(self.steps_per_second, 2),
+        }
+
+
+def expert_succeeds(env: Env, seed: int, horizon: int) -> int | None:
+    """Run the expert without rendering; the step of first success, or None."""
+    state = env.reset(seed)
+    for t in range(horizon):
+        step = env.step(env.expert_action(state))
+        state = step.state
+        if step.success:
+            return t
+    return None
+
+
+def record_episode(env: Env, seed: int, steps: int, segmentation: bool) -> dict[str, np.ndarray]:
+    """Run the expert for `steps` steps, rendering every camera before each action."""
+    cameras = env.settings.cameras
+    out: dict[str, list] = {name: [] for name in ("state", "proprio", "action", "reward", "success")}
+    for camera in cameras:
+        out[f"frames/{camera}"] = []
+        if segmentation:
+            out[f"seg/{camera}"] = []
+    state = env.reset(seed)
+    for _ in range(steps):
+        for camera, frame in env.render().items():
+            out[f"frames/{camera}"].append(frame)
+        if segmentation:
+            for camera, ids in env.segment().items():
+                out[f"seg/{camera}"].append(ids)
+        action = env.expert_action(state)
+        out["state"].append(state)
+        out["proprio"].append(env.proprio())
+        step = env.step(action)
+        out["action"].append(action)
+        out["reward"].append(step.reward)
+        out["success"].append(step.success)
+        state = step.state
+    return {name: np.stack(values) for name, values in out.items()}
+
+
+def render_request(suite: str, cfg: RenderConfig, tasks: tuple[str, ...]) -> dict[str, Any]:
+    """Everything that determines a demo store's content (its attributes' 'request')."""
+    request = to_mapping(cfg)
+    request.update(suite=suite, tasks=list(tasks), schema=SCHEMA)
+    request.pop("chunk_frames")
+    request.pop("shard_frames")
+    return request
+
+
+def render_demos(
+    suite_name: str,
+    cfg: RenderConfig,
+    out: Path,
+    scenes: SceneFactory | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> RenderSummary:
+    """Render `cfg.demos_per_task` demonstrations of every task of `cfg` into the store at `out`.
+
+    Args:
+        suite_name: a registered suite, e.g. 'metaworld'.
+        cfg: the suite's render section.
+        out: the finished store's path; must not exist unless `overwrite`.
+        scenes: draws and builds the scene of each episode; the clean scene by default.
+        overwrite: replace an existing store (only once the new one is complete).
+        progress: show a progress bar.
+    """
+    suite = SUITES.get(suite_name)
+    tasks = check_request(suite_name, cfg)
+    settings = RenderSettings(cfg.cameras, *cfg.resolution, cfg.quality, cfg.segmentation)
+    arrays = demo_arrays(
+        cfg.cameras, *cfg.resolution, cfg.segmentation,
+        suite.state_dim, suite.proprio_dim, suite.action_dim,
+    )  # fmt: skip
+    request = render_request(suite_name, cfg, tasks)
+    writer = StoreWriter(out, SCHEMA, arrays, request, cfg.chunk_frames, cfg.shard_frames, overwrite)
+    envs = EnvCache(scenes or CleanScene(suite_name, settings))
+    done = writer.done()
+    frames_before = writer.frames
+    retries, rendered, entities = 0, 0, {}
+    started = time.perf_counter()
+    bar = tqdm(total=len(tasks) * cfg.demos_per_task, initial=len(done), unit="demo",
+               desc=f"render {suite_name}", disable=not progress)  # fmt: skip
+    try:
+        for task_id, task in enumerate(tasks):
+            for index in range(cfg.demos_per_task):
+                if (task, index) in done:
+                    continue
+                row, episode, failed = _one_demo(envs, task, task_id, index, cfg)
+                writer.add_episode(row, episode)
+                retries, rendered = retries + failed, rendered + 1
+                bar.update(1)
+                bar.set_postfix(task=task, retries=retries)
+            env = envs.get(task, envs.scenes.draw(task, seed_for("demo", cfg.seed, task, 0)))
+            entities[task] = list(env.entities)
+    finally:
+        bar.close()
+        envs.close()
+    seconds = time.perf_counter() - started
+    frames = writer.frames - frames_before
+    instructions = {row["task"]: row["instruction"] for row in writer.rows}
+    producer = {p: version(p) for p in ("manirep", "metaworld", "mujoco")}
+    writer.finish(
+        {
+            "entities": entities,
+            "instructions": instructions,
+            "producer": producer,
+            "arrays": [spec.name for spec in arrays],
+        }
+    )
+    return RenderSummary(len(writer.rows), rendered, frames, retries, seconds)
+
+
+def _one_demo(
+    envs: EnvCache, task: str, task_id: int, index: int, cfg: RenderConfig
+) -> tuple[dict[str, Any], dict[str, np.ndarray], int]:
+    """The first successful attempt of demo (task, index): its table row, arrays and failures."""
+    for attempt in range(cfg.max_attempts):
+        seed = seed_for("demo", cfg.seed, task, index, attempt)
+        value = envs.scenes.draw(task, seed)
+        env = envs.get(task, value)
+        success_at = expert_succeeds(env, seed, cfg.horizon)
+        if success_at is None:
+            continue
+        steps = min(success_at + 1 + cfg.post_success_steps, cfg.horizon)
+        arrays = record_episode(env, seed, steps, cfg.segmentation)
+        if not arrays["success"][success_at]:
+            raise RuntimeError(f"{task} seed {seed}: the rendered replay diverged from the probe run")
+        row = {
+            "task": task, "task_id": task_id, "index": index, "instruction": env.instruction,
+            "seed": seed, "attempts": attempt + 1, "success": True,
+            "condition": cfg.condition, "condition_value": value,
+        }  # fmt: skip
+        return row, arrays, attempt
+    raise RuntimeError(
+        f"the scripted expert failed {cfg.max_attempts} times on {task} demo {index}; "
+        f"raise max_attempts or drop the task"
+    )
+
+
+def check_request(suite_name: str, cfg: RenderConfig) -> tuple[str, ...]:
+    """Canonical task names; unknown tasks or cameras, or a horizon past the suite's limit, are
+    errors that list what is allowed."""
+    suite = SUITES.get(suite_name)
+    known = suite.tasks()
+    tasks = tuple(suite.canonical_task(t) for t in cfg.tasks)
+    if len(set(tasks)) != len(tasks):
+        raise ValueError(f"tasks repeat: {list(cfg.tasks)}")
+    unknown = [t for t in tasks if t not in known]
+    if unknown:
+        raise ValueError(f"unknown {suite_name} task(s) {unknown}; valid: {', '.join(known)}")
+    bad = [c for c in cfg.cameras if c not in suite.cameras]
+    if bad:
+        raise ValueError(f"unknown {suite_name} camera(s) {bad}; valid: {', '.join(suite.cameras)}")
+    if cfg.horizon > suite.horizon:
+        raise ValueError(f"horizon {cfg.horizon} exceeds {suite_name}'s limit of {suite.horizon}")
+    return tasks

@@ -1,0 +1,107 @@
+"""The `Env` protocol every suite implements, and the render settings shared by all of them.
+
+Shape legend: H, W image height and width; P proprio dim; S state dim; A action dim.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+
+from pipeline.registry import Registry
+
+Quality = Literal["fast", "balanced", "default"]
+QUALITIES: tuple[str, ...] = ("fast", "balanced", "default")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """What the cameras see: which cameras, at what size and render quality.
+
+    Quality `fast` turns off shadows, anti-aliasing and reflections (about 10 ms a frame on a CPU),
+    `balanced` keeps reflections (about 16 ms), `default` is the suite's own look (about 140 ms).
+    """
+
+    cameras: tuple[str, ...]
+    height: int
+    width: int
+    quality: Quality = "fast"
+    segmentation: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.cameras:
+            raise ValueError("at least one camera is needed")
+        if len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"cameras repeat: {list(self.cameras)}")
+        if self.height <= 0 or self.width <= 0:
+            raise ValueError(f"image size must be positive, got {self.height}x{self.width}")
+        if self.quality not in QUALITIES:
+            raise ValueError(f"unknown render quality {self.quality!r}; allowed: {list(QUALITIES)}")
+
+
+@dataclass(frozen=True)
+class Step:
+    """What one `Env.step` returns."""
+
+    state: np.ndarray  # (S,) float64, the observation after the action
+    reward: float
+    success: bool
+
+
+class Env(Protocol):
+    """One task of a suite, rendered from fixed cameras; seeded per episode."""
+
+    task: str
+    instruction: str
+    settings: RenderSettings
+    entities: tuple[str, ...]  # names of segmentation ids 0..E-1 (0 is background)
+
+    def reset(self, seed: int) -> np.ndarray:
+        """Start the episode determined by `seed`; returns the state (S,)."""
+        ...
+
+    def step(self, action: np.ndarray) -> Step:
+        """Apply `action` (A,)."""
+        ...
+
+    def render(self) -> dict[str, np.ndarray]:
+        """One upright uint8 frame (H, W, 3) per camera."""
+        ...
+
+    def segment(self) -> dict[str, np.ndarray]:
+        """One uint8 entity-id map (H, W) per camera, aligned with `render`."""
+        ...
+
+    def proprio(self) -> np.ndarray:
+        """The robot's own state (P,) float32."""
+        ...
+
+    def expert_action(self, state: np.ndarray) -> np.ndarray:
+        """The official scripted expert's action (A,) for `state`."""
+        ...
+
+    def close(self) -> None:
+        """Free the simulator and renderer."""
+        ...
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A registered simulator suite: its tasks, cameras and env factory."""
+
+    name: str
+    tasks: Callable[[], tuple[str, ...]]
+    cameras: tuple[str, ...]
+    make: Callable[..., Env]
+    horizon: int
+    action_dim: int
+    state_dim: int
+    proprio_dim: int
+    canonical_task: Callable[[str], str] = str
+    """Maps accepted spellings of a task name to the one stored (e.g. drops a version suffix)."""
+
+
+SUITES: Registry[Suite] = Registry("suite")

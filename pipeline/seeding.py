@@ -1,0 +1,21 @@
+"""Stable seeds: (split, suite, task, index, attempt) always maps to the same 31-bit seed.
+
+Demonstration and evaluation seeds come from different `split` streams, so they are disjoint in
+practice; `seed_for` is a pure function, so a run can be resumed or reproduced in any order.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+SPLITS = ("demo", "eval", "scene")
+
+
+def seed_for(split: str, base_seed: int, task: str, index: int, attempt: int = 0) -> int:
+    """The seed of episode `index` (try `attempt`) of `task` in `split`."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown seed split {split!r}; allowed: {list(SPLITS)}")
+    words = [zlib.crc32(split.encode()), base_seed, zlib.crc32(task.encode()), index, attempt]
+    return int(np.random.SeedSequence(words).generate_state(1)[0] >> 1)
