@@ -19,5 +19,4 @@ stages:
       - data/demos/${item.suite}
       - data/previews/${item.suite}
     metrics:
-      - data/metrics/render/${item.suite}.json:
-          cache: false
+      - data/metrics/render/${item.suite}.json

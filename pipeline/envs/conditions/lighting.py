@@ -1,0 +1,158 @@
+"""`lighting`: brighter, darker, tinted, or a key light cast from the left or the right.
+
+The scene's lights and the headlight are rescaled and tinted in the spec; the cast variants dim
+them and add one directional key light. Train and eval pools draw every parameter from disjoint
+ranges (or disjoint hue sets), so no eval value is ever seen in training.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
+from pipeline.envs.metaworld import ResetHook, SceneEdit
+
+KINDS: tuple[str, ...] = ("brighter", "darker", "tinted", "cast-left", "cast-right")
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class LightingValue:
+    """One lighting change.
+
+    Attributes:
+        kind: one of `KINDS`.
+        scale: multiplies the diffuse and specular colour of every scene light and the headlight.
+        tint: (3,) multiplies those colours channel by channel (all ones: untinted).
+        key_dir: direction of an added directional key light, or None for no key light.
+        key_diffuse: grey level of the key light's diffuse colour (0 without one).
+    """
+
+    kind: str
+    scale: float
+    tint: tuple[float, float, float]
+    key_dir: tuple[float, float, float] | None
+    key_diffuse: float
+
+
+@dataclass(frozen=True)
+class LightingPool:
+    """Where one pool draws each parameter from."""
+
+    brighter: Range
+    darker: Range
+    tint_hues: tuple[float, ...]  # hue centres in [0, 1); each draw jitters by +-0.03
+    tint_saturation: Range
+    cast_elevation_deg: Range  # key-light elevation above the table plane
+    cast_azimuth_deg: Range  # key-light tilt towards +y (away from the robot)
+    cast_diffuse: Range
+    cast_dim: float = 0.35  # scale of the scene lights under a key light
+
+    def __post_init__(self) -> None:
+        for name in ("brighter", "darker", "tint_saturation", "cast_elevation_deg", "cast_diffuse"):
+            low, high = getattr(self, name)
+            if not low <= high:
+                raise ValueError(f"lighting pool {name}=({low}, {high}) must have low <= high")
+
+
+TRAIN = LightingPool(
+    brighter=(1.5, 1.8),
+    darker=(0.45, 0.6),
+    tint_hues=(0.05, 0.3, 0.85),  # orange, green, magenta
+    tint_saturation=(0.3, 0.45),
+    cast_elevation_deg=(25.0, 40.0),
+    cast_azimuth_deg=(-15.0, 15.0),
+    cast_diffuse=(0.7, 0.85),
+)
+EVAL = LightingPool(
+    brighter=(1.9, 2.3),
+    darker=(0.25, 0.4),
+    tint_hues=(0.15, 0.55, 0.7),  # yellow, cyan, blue
+    tint_saturation=(0.5, 0.65),
+    cast_elevation_deg=(45.0, 60.0),
+    cast_azimuth_deg=(20.0, 40.0),
+    cast_diffuse=(0.9, 1.05),
+)
+
+
+def _tint(rng: np.random.Generator, pool: LightingPool) -> tuple[float, float, float]:
+    hue = (pick(rng, pool.tint_hues) + uniform(rng, (-0.03, 0.03))) % 1.0
+    rgb = colorsys.hsv_to_rgb(hue, uniform(rng, pool.tint_saturation), 1.0)
+    return tuple(round(c, 4) for c in rgb)  # type: ignore[return-value]
+
+
+def _key_dir(rng: np.random.Generator, pool: LightingPool, side: float) -> tuple[float, ...]:
+    """Unit direction of light cast from the -x side (side=-1, the robot's left) or +x (+1)."""
+    elevation = math.radians(uniform(rng, pool.cast_elevation_deg))
+    azimuth = math.radians(uniform(rng, pool.cast_azimuth_deg))
+    horizontal = math.cos(elevation)
+    direction = (-side * horizontal * math.cos(azimuth), horizontal * math.sin(azimuth))
+    return tuple(round(c, 4) for c in (*direction, -math.sin(elevation)))
+
+
+def draw_lighting(rng: np.random.Generator, pool: LightingPool) -> LightingValue:
+    """One lighting value from `pool`."""
+    kind = pick(rng, KINDS)
+    white = (1.0, 1.0, 1.0)
+    if kind == "brighter":
+        return LightingValue(kind, uniform(rng, pool.brighter), white, None, 0.0)
+    if kind == "darker":
+        return LightingValue(kind, uniform(rng, pool.darker), white, None, 0.0)
+    if kind == "tinted":
+        return LightingValue(kind, 1.0, _tint(rng, pool), None, 0.0)
+    side = -1.0 if kind == "cast-left" else 1.0
+    key_dir = _key_dir(rng, pool, side)
+    return LightingValue(kind, pool.cast_dim, white, key_dir, uniform(rng, pool.cast_diffuse))
+
+
+def relight(spec: mujoco.MjSpec, value: LightingValue) -> None:
+    """Apply `value` to the spec's lights and headlight."""
+    factor = value.scale * np.asarray(value.tint)
+    for light in spec.lights:
+        light.diffuse = np.asarray(light.diffuse) * factor
+        light.specular = np.asarray(light.specular) * factor
+    head = spec.visual.headlight
+    head.ambient = np.asarray(head.ambient) * factor
+    head.diffuse = np.asarray(head.diffuse) * factor
+    head.specular = np.asarray(head.specular) * factor
+    if value.key_dir is not None:
+        direction = np.asarray(value.key_dir)
+        spec.worldbody.add_light(
+            name="condition_key_light",
+            directional=True,
+            castshadow=True,
+            pos=-1.5 * direction + np.array([0.0, 0.6, 0.0]),
+            dir=direction,
+            diffuse=[value.key_diffuse] * 3,
+            specular=[0.3 * value.key_diffuse] * 3,
+        )
+
+
+@dataclass(frozen=True)
+class LightingCondition:
+    """Scene lights rescaled, tinted, or dimmed under a key light from one side."""
+
+    name: str
+    train: LightingPool
+    eval: LightingPool
+
+    def draw(self, pool: PoolName, seed: int) -> LightingValue:
+        """The lighting of the episode `seed` from `pool`."""
+        rng = draw_rng(self.name, pool, seed)
+        return draw_lighting(rng, self.train if pool == "train" else self.eval)
+
+    def scene_edit(self, value: LightingValue) -> SceneEdit | None:
+        """Relight the spec before compile."""
+        return lambda spec: relight(spec, value)
+
+    def on_reset(self, value: LightingValue) -> ResetHook | None:
+        """Nothing to do after reset: lights do not move."""
+        return None
+
+
+LIGHTING = LightingCondition("lighting", TRAIN, EVAL)

@@ -1,0 +1,56 @@
+"""The `manirep` command line: help, clear errors with non-zero exit codes, the render command."""
+
+from __future__ import annotations
+
+import json
+
+import yaml
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+
+runner = CliRunner()
+
+
+def test_help_explains_commands():
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0
+    for command in ("render", "preview", "info", "tasks"):
+        assert command in result.output
+
+
+def test_render_info_preview(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"render": {"metaworld": {
+        "tasks": ["button-press"], "demos_per_task": 1, "cameras": ["corner2"],
+        "resolution": [32, 32], "segmentation": False}}}))  # fmt: skip
+    out, sheets, metrics = tmp_path / "demos", tmp_path / "sheets", tmp_path / "m.json"
+    args = ["render", "-p", str(params), "--out", str(out), "--previews", str(sheets),
+            "--metrics", str(metrics), "--no-progress"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    summary = json.loads(metrics.read_text())
+    assert summary["episodes"] == 1 and summary["frames"] > 10 and summary["frames_per_second"] > 0
+    assert (sheets / "button-press.png").stat().st_size > 1000
+    again = runner.invoke(app, args)
+    assert again.exit_code == 2 and "already exists" in again.output
+    assert "button-press" in runner.invoke(app, ["info", str(out)]).output
+    assert runner.invoke(app, ["preview", str(out), "--out", str(tmp_path / "p")]).exit_code == 0
+
+
+def test_bad_params_exit_2_with_message(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"render": {"metaworld": {"demos_per_task": -1}}}))
+    result = runner.invoke(app, ["render", "-p", str(params), "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2
+    assert "demos_per_task must be positive, got -1" in result.output
+
+
+def test_unknown_suite_exit_2(tmp_path):
+    result = runner.invoke(app, ["tasks", "--suite", "libero-1000"])
+    assert result.exit_code == 2 and "known: metaworld" in result.output
+
+
+def test_missing_store_exit_2(tmp_path):
+    result = runner.invoke(app, ["info", str(tmp_path / "none")])
+    assert result.exit_code == 2 and "does not exist" in result.output

@@ -1,0 +1,85 @@
+"""End to end: `dvc repro` of the pipeline on a tiny profile, in a copy of the repository."""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.conftest import REPO
+
+TINY = {
+    "render": {
+        "metaworld": {
+            "tasks": ["button-press"],
+            "demos_per_task": 1,
+            "cameras": ["corner2"],
+            "resolution": [32, 32],
+            "chunk_frames": 16,
+            "shard_frames": 64,
+        }
+    }
+}
+
+
+def run(args: list[str], cwd: Path) -> str:
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, f"{args} failed:\n{done.stdout}\n{done.stderr}"
+    return done.stdout + done.stderr
+
+
+def copy_repo(dest: Path) -> Path:
+    """The committed and new (not ignored) files of the repository, as a fresh git repo."""
+    listed = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, capture_output=True, text=True
+    ).stdout.split()
+    for name in listed:
+        if (REPO / name).is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / name, dest / name)
+    run(["git", "init", "-q"], dest)
+    return dest
+
+
+def git_commit(cwd: Path) -> None:
+    run(["git", "add", "-A"], cwd)
+    run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "state"], cwd)
+
+
+@pytest.mark.slow
+def test_dvc_repro_tiny_profile(tmp_path):
+    repo = copy_repo(tmp_path / "a")
+    (repo / "params.yaml").write_text(yaml.safe_dump(TINY))
+    dvc = [sys.executable, "-m", "dvc"]
+    run(dvc + ["remote", "add", "--local", "-f", "-d", "shared", str(tmp_path / "remote")], repo)
+
+    first = run(dvc + ["repro"], repo)
+    assert "Running stage 'render@metaworld'" in first
+    assert (repo / "data/demos/metaworld/zarr.json").is_file()
+    assert (repo / "data/previews/metaworld/button-press.png").is_file()
+
+    second = run(dvc + ["repro"], repo)
+    assert "Running stage" not in second, "a second repro must do nothing"
+
+    git_commit(repo)
+    run(dvc + ["push"], repo)
+    teammate = tmp_path / "b"
+    run(["git", "clone", "-q", str(repo), str(teammate)], tmp_path)
+    run(dvc + ["remote", "add", "--local", "-f", "-d", "shared", str(tmp_path / "remote")], teammate)
+    run(dvc + ["pull"], teammate)
+    pulled = run(dvc + ["repro"], teammate)
+    assert "Running stage" not in pulled, "a teammate's pull must make repro a no-op"
+
+    changed = copy.deepcopy(TINY)
+    changed["render"]["metaworld"]["demos_per_task"] = 2
+    (repo / "params.yaml").write_text(yaml.safe_dump(changed))
+    assert "render.metaworld.demos_per_task" in run(dvc + ["params", "diff"], repo)
+    third = run(dvc + ["repro"], repo)
+    assert "Running stage 'render@metaworld'" in third
