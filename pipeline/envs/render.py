@@ -11,6 +11,8 @@ import numpy as np
 
 from pipeline.envs.base import RenderSettings
 
+_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
+
 
 def apply_quality(model: mujoco.MjModel, settings: RenderSettings) -> None:
     """Set the model's offscreen buffer and anti-aliasing for `settings`, before any renderer exists."""
@@ -77,7 +79,7 @@ class CameraRig:
         for camera in self.settings.cameras:
             self._seg.update_scene(data, camera=camera)
             raw = self._seg.render()  # (H, W, 2): object id, object type
-            geom = np.where(raw[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, raw[..., 0], -1)
+            geom = np.where(raw[..., 1] == _GEOM, raw[..., 0], -1)
             maps[camera] = self._upright(camera, self._geom_entity[geom])
         return maps
 

@@ -1,8 +1,10 @@
 """`lighting`: brighter, darker, tinted, or a key light cast from the left or the right.
 
 The scene's lights and the headlight are rescaled and tinted in the spec; the cast variants dim
-them and add one directional key light. Train and eval pools draw every parameter from disjoint
-ranges (or disjoint hue sets), so no eval value is ever seen in training.
+them and add one spot light low on one side of the table, aimed at its centre and falling off
+with distance, so that one side of the scene is lit and the other is in the dark. Train and eval
+pools draw every parameter from disjoint ranges (or disjoint hue sets), so no eval value is ever
+seen in training.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
 from pipeline.envs.metaworld import ResetHook, SceneEdit
 
 KINDS: tuple[str, ...] = ("brighter", "darker", "tinted", "cast-left", "cast-right")
+TABLE_CENTRE = np.array([0.0, 0.6, 0.0])
+KEY_DISTANCE = 1.0  # metres from the table centre to the key light
+KEY_ATTENUATION = (0.2, 0.0, 1.2)  # constant, linear, quadratic: the near side gets ~6x the far
 Range = tuple[float, float]
 
 
@@ -29,14 +34,14 @@ class LightingValue:
         kind: one of `KINDS`.
         scale: multiplies the diffuse and specular colour of every scene light and the headlight.
         tint: (3,) multiplies those colours channel by channel (all ones: untinted).
-        key_dir: direction of an added directional key light, or None for no key light.
+        key_pos: position of an added key light aimed at the table centre, or None for none.
         key_diffuse: grey level of the key light's diffuse colour (0 without one).
     """
 
     kind: str
     scale: float
     tint: tuple[float, float, float]
-    key_dir: tuple[float, float, float] | None
+    key_pos: tuple[float, float, float] | None
     key_diffuse: float
 
 
@@ -48,8 +53,8 @@ class LightingPool:
     darker: Range
     tint_hues: tuple[float, ...]  # hue centres in [0, 1); each draw jitters by +-0.03
     tint_saturation: Range
-    cast_elevation_deg: Range  # key-light elevation above the table plane
-    cast_azimuth_deg: Range  # key-light tilt towards +y (away from the robot)
+    cast_elevation_deg: Range  # key light's elevation above the table plane, seen from its centre
+    cast_azimuth_deg: Range  # key light's swing towards +y (away from the robot)
     cast_diffuse: Range
     cast_dim: float = 0.35  # scale of the scene lights under a key light
 
@@ -65,18 +70,18 @@ TRAIN = LightingPool(
     darker=(0.45, 0.6),
     tint_hues=(0.05, 0.3, 0.85),  # orange, green, magenta
     tint_saturation=(0.3, 0.45),
-    cast_elevation_deg=(25.0, 40.0),
+    cast_elevation_deg=(25.0, 35.0),
     cast_azimuth_deg=(-15.0, 15.0),
-    cast_diffuse=(0.7, 0.85),
+    cast_diffuse=(0.6, 0.75),
 )
 EVAL = LightingPool(
     brighter=(1.9, 2.3),
     darker=(0.25, 0.4),
     tint_hues=(0.15, 0.55, 0.7),  # yellow, cyan, blue
     tint_saturation=(0.5, 0.65),
-    cast_elevation_deg=(45.0, 60.0),
+    cast_elevation_deg=(40.0, 50.0),
     cast_azimuth_deg=(20.0, 40.0),
-    cast_diffuse=(0.9, 1.05),
+    cast_diffuse=(0.8, 0.95),
 )
 
 
@@ -86,13 +91,14 @@ def _tint(rng: np.random.Generator, pool: LightingPool) -> tuple[float, float, f
     return tuple(round(c, 4) for c in rgb)  # type: ignore[return-value]
 
 
-def _key_dir(rng: np.random.Generator, pool: LightingPool, side: float) -> tuple[float, ...]:
-    """Unit direction of light cast from the -x side (side=-1, the robot's left) or +x (+1)."""
+def _key_pos(rng: np.random.Generator, pool: LightingPool, side: float) -> tuple[float, ...]:
+    """Key-light position on the -x side (side=-1, the robot's left) or the +x side (+1)."""
     elevation = math.radians(uniform(rng, pool.cast_elevation_deg))
     azimuth = math.radians(uniform(rng, pool.cast_azimuth_deg))
-    horizontal = math.cos(elevation)
-    direction = (-side * horizontal * math.cos(azimuth), horizontal * math.sin(azimuth))
-    return tuple(round(c, 4) for c in (*direction, -math.sin(elevation)))
+    horizontal = KEY_DISTANCE * math.cos(elevation)
+    offset = (side * horizontal * math.cos(azimuth), horizontal * math.sin(azimuth))
+    pos = TABLE_CENTRE + np.array([*offset, KEY_DISTANCE * math.sin(elevation)])
+    return tuple(round(float(c), 4) for c in pos)
 
 
 def draw_lighting(rng: np.random.Generator, pool: LightingPool) -> LightingValue:
@@ -106,8 +112,8 @@ def draw_lighting(rng: np.random.Generator, pool: LightingPool) -> LightingValue
     if kind == "tinted":
         return LightingValue(kind, 1.0, _tint(rng, pool), None, 0.0)
     side = -1.0 if kind == "cast-left" else 1.0
-    key_dir = _key_dir(rng, pool, side)
-    return LightingValue(kind, pool.cast_dim, white, key_dir, uniform(rng, pool.cast_diffuse))
+    key_pos = _key_pos(rng, pool, side)
+    return LightingValue(kind, pool.cast_dim, white, key_pos, uniform(rng, pool.cast_diffuse))
 
 
 def relight(spec: mujoco.MjSpec, value: LightingValue) -> None:
@@ -120,16 +126,19 @@ def relight(spec: mujoco.MjSpec, value: LightingValue) -> None:
     head.ambient = np.asarray(head.ambient) * factor
     head.diffuse = np.asarray(head.diffuse) * factor
     head.specular = np.asarray(head.specular) * factor
-    if value.key_dir is not None:
-        direction = np.asarray(value.key_dir)
+    if value.key_pos is not None:
+        pos = np.asarray(value.key_pos)
         spec.worldbody.add_light(
             name="condition_key_light",
-            directional=True,
+            directional=False,
             castshadow=True,
-            pos=-1.5 * direction + np.array([0.0, 0.6, 0.0]),
-            dir=direction,
+            pos=pos,
+            dir=(TABLE_CENTRE - pos) / np.linalg.norm(TABLE_CENTRE - pos),
+            cutoff=80.0,
+            exponent=1.0,
+            attenuation=KEY_ATTENUATION,
             diffuse=[value.key_diffuse] * 3,
-            specular=[0.3 * value.key_diffuse] * 3,
+            specular=[0.2 * value.key_diffuse] * 3,
         )
 
 

@@ -60,7 +60,7 @@ def read_layout(raw_env: Any, prefix: str) -> Layout:
     """The layout of the episode just reset in `raw_env` (distractors named `prefix*` excluded)."""
     model, data = raw_env.model, raw_env.data
     points = [raw_env.tcp_center, raw_env.obj_init_pos, raw_env._target_pos]
-    path = np.array([np.asarray(p, dtype=np.float64)[:2] for p in points])
+    path = np.array([np.asarray(p, dtype=np.float64)[:2] for p in points if p is not None])
     return Layout(path=path, boxes=_footprints(model, data, _task_geoms(model, prefix)))
 
 
@@ -103,7 +103,7 @@ def sample_spots(
     radii: tuple[float, ...],
     layout: Layout,
     band: tuple[float, float],
-    tries: int = 400,
+    tries: int = 1000,
 ) -> list[np.ndarray | None]:
     """An xy spot per radius, in order, by rejection sampling; None where none was found."""
     placed: list[tuple[np.ndarray, float]] = []

@@ -39,7 +39,7 @@ class Surface:
     mark: str  # a key of MARKS
     rgb1: RGB
     rgb2: RGB
-    repeat: float  # texture repeats across the surface (floor only; the table uses a cube map)
+    repeat: float  # texture repeats per metre
 
     def __post_init__(self) -> None:
         if self.pattern not in BUILTINS:
@@ -62,7 +62,8 @@ class TexturePool:
 
     patterns: tuple[tuple[str, str], ...]
     palette: tuple[RGB, ...]
-    repeat: tuple[float, float]
+    table_repeat: tuple[float, float]  # repeats per metre
+    floor_repeat: tuple[float, float]
 
     def __post_init__(self) -> None:
         if len(self.palette) < 2:
@@ -75,7 +76,8 @@ TRAIN = TexturePool(
         (0.80, 0.25, 0.20), (0.25, 0.55, 0.25), (0.85, 0.75, 0.35), (0.45, 0.30, 0.60),
         (0.90, 0.90, 0.85), (0.30, 0.30, 0.32), (0.75, 0.45, 0.20), (0.20, 0.60, 0.60),
     ),
-    repeat=(6.0, 10.0),
+    table_repeat=(3.0, 6.0),
+    floor_repeat=(1.0, 2.0),
 )  # fmt: skip
 EVAL = TexturePool(
     patterns=(("gradient", "none"), ("checker", "edge"), ("flat", "cross")),
@@ -83,7 +85,8 @@ EVAL = TexturePool(
         (0.20, 0.35, 0.80), (0.90, 0.50, 0.65), (0.55, 0.80, 0.30), (0.10, 0.10, 0.12),
         (0.95, 0.60, 0.10), (0.60, 0.15, 0.35), (0.70, 0.85, 0.95), (0.40, 0.25, 0.15),
     ),
-    repeat=(12.0, 18.0),
+    table_repeat=(7.0, 12.0),
+    floor_repeat=(2.5, 4.0),
 )  # fmt: skip
 
 
@@ -91,22 +94,23 @@ def _jitter(rng: np.random.Generator, rgb: RGB) -> RGB:
     return tuple(round(min(1.0, max(0.0, c + uniform(rng, (-0.03, 0.03)))), 4) for c in rgb)  # type: ignore[return-value]
 
 
-def draw_surface(rng: np.random.Generator, pool: TexturePool) -> Surface:
+def draw_surface(
+    rng: np.random.Generator, pool: TexturePool, repeat: tuple[float, float]
+) -> Surface:
     """One surface from `pool`: two distinct palette colours, slightly jittered."""
     pattern, mark = pick(rng, pool.patterns)
     first, second = rng.choice(len(pool.palette), size=2, replace=False)
     rgb1, rgb2 = _jitter(rng, pool.palette[first]), _jitter(rng, pool.palette[second])
-    return Surface(pattern, mark, rgb1, rgb2, uniform(rng, pool.repeat, digits=2))
+    return Surface(pattern, mark, rgb1, rgb2, uniform(rng, repeat, digits=2))
 
 
-def add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, cube: bool) -> str:
-    """Add `surface` as a texture and material named `name`; returns the material name."""
-    mark = MARKS[surface.mark]
+def add_surface(spec: mujoco.MjSpec, name: str, surface: Surface) -> str:
+    """Add `surface` as a 2-D texture and a material named `name`; returns the material name."""
     spec.add_texture(
         name=f"{name}_texture",
-        type=mujoco.mjtTexture.mjTEXTURE_CUBE if cube else mujoco.mjtTexture.mjTEXTURE_2D,
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
         builtin=BUILTINS[surface.pattern],
-        mark=mark,
+        mark=MARKS[surface.mark],
         markrgb=surface.rgb2 if surface.pattern == "flat" else (1.0, 1.0, 1.0),
         random=0.05 if surface.mark == "random" else 0.0,
         width=TEXTURE_SIZE,
@@ -116,7 +120,8 @@ def add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, cube: bool) ->
     )
     material = spec.add_material(
         name=name,
-        texrepeat=[1.0, 1.0] if cube else [surface.repeat, surface.repeat],
+        texrepeat=[surface.repeat, surface.repeat],
+        texuniform=True,
         specular=0.3,
         shininess=0.2,
     )
@@ -126,8 +131,8 @@ def add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, cube: bool) ->
 
 def retexture(spec: mujoco.MjSpec, value: TextureValue) -> None:
     """Point the table's visual geoms and the floor at new procedural materials."""
-    table = add_surface(spec, "condition_table", value.table, cube=True)
-    floor = add_surface(spec, "condition_floor", value.floor, cube=False)
+    table = add_surface(spec, "condition_table", value.table)
+    floor = add_surface(spec, "condition_floor", value.floor)
     table_geoms = [g for g in spec.body("tablelink").geoms if g.material == TABLE_MATERIAL]
     if not table_geoms:
         raise ValueError(f"body 'tablelink' has no geom with material {TABLE_MATERIAL!r}")
@@ -148,7 +153,8 @@ class TextureCondition:
         """The table and floor of the episode `seed` from `pool`."""
         rng = draw_rng(self.name, pool, seed)
         source = self.train if pool == "train" else self.eval
-        return TextureValue(table=draw_surface(rng, source), floor=draw_surface(rng, source))
+        table = draw_surface(rng, source, source.table_repeat)
+        return TextureValue(table=table, floor=draw_surface(rng, source, source.floor_repeat))
 
     def scene_edit(self, value: TextureValue) -> SceneEdit | None:
         """Retexture the spec before compile."""
