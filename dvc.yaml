@@ -20,3 +20,28 @@ stages:
       - data/previews/${item.suite}
     metrics:
       - data/metrics/render/${item.suite}.json
+
+  encode:
+    foreach: ${encoders}
+    do:
+      cmd: >-
+        python stages/encode.py --encoder ${key} --demos data/demos/${encode.suite}
+        --out data/features/${encode.suite}/${key}.zarr
+        --metrics data/metrics/encode/${encode.suite}/${key}.json
+      deps:
+        - stages/encode.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/storage.py
+        - pipeline/encoders
+        - pipeline/features
+        - pipeline/demos/reader.py
+        - pipeline/demos/writer.py
+        - data/demos/${encode.suite}
+      params:
+        - encoders.${key}
+        - encode
+      outs:
+        - data/features/${encode.suite}/${key}.zarr
+      metrics:
+        - data/metrics/encode/${encode.suite}/${key}.json

@@ -15,3 +15,15 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+
+# Every encoder the pipeline runs (one encode stage each), by registered name (`manirep encoders`).
+encoders:
+  efficientnet_lite0:
+    image_size: 128
+  efficientnet_lite0_dense:
+    image_size: 128
+
+encode:
+  suite: metaworld
+  batch_size: 32
+  threads: 0

@@ -91,6 +91,52 @@ def scenes_for(suite: str, cfg: Any) -> Any:
 
 @app.command()
 @clear_errors
+def encode(
+    encoder: Annotated[str, typer.Option(help="A name under `encoders:` in the params file.")],
+    params: ParamsOption = Path("params.yaml"),
+    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<encode.suite>].")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr].")
+    ] = None,
+    metrics: Annotated[Path | None, typer.Option(help="Where to write the run summary JSON.")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing store once the new one is done.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
+    from pipeline.config import load_params
+    from pipeline.encoders.base import ENCODERS, build_encoder
+    from pipeline.features.encode import encode_store
+    from pipeline.demos.reader import DemoStore
+
+    cfg = load_params(params)
+    if encoder not in cfg.encoders:
+        raise ValueError(f"{params} lists no encoder {encoder!r} under `encoders:`; it has {sorted(cfg.encoders)}")
+    import pipeline.encoders.families  # noqa: F401
+
+    ENCODERS.get(encoder)
+    suite = cfg.encode.suite
+    store = DemoStore(demos or Path("data/demos") / suite)
+    built = build_encoder(encoder, cfg.encoders[encoder])
+    out = out or Path("data/features") / suite / f"{encoder}.zarr"
+    summary = encode_store(store, built, cfg.encoders[encoder], out, cfg.encode.batch_size,
+                           cfg.encode.threads, overwrite, progress)  # fmt: skip
+    typer.echo(f"{encoder} ({built.kind}, tokens {built.token_shape}): {summary.frames} frames "
+               f"at {summary.as_dict()['frames_per_second']} frames/s -> {out}")  # fmt: skip
+    write_metrics(metrics, summary.as_dict())
+
+
+@app.command()
+def encoders() -> None:
+    """List the registered encoders with their kind and token shape (random init, no download)."""
+    import pipeline.encoders.families  # noqa: F401
+    from pipeline.encoders.base import ENCODERS
+
+    for name in ENCODERS.names():
+        typer.echo(f"{name:28s} {(ENCODERS.get(name).__doc__ or '').strip().splitlines()[0]}")
+
+
+@app.command()
+@clear_errors
 def preview(
     store: Annotated[Path, typer.Argument(help="A demo store.")],
     out: Annotated[Path, typer.Option(help="Folder for the PNGs.")] = Path("previews"),

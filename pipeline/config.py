@@ -14,6 +14,8 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 
 import yaml
 
+from pipeline.encoders.base import EncoderOptions
+
 C = TypeVar("C")
 
 
@@ -193,6 +195,24 @@ class RenderConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class EncodeConfig:
+    """The encode stage: which demo store, batch size and threads."""
+
+    suite: str = "metaworld"
+    """Suite whose demo store (data/demos/<suite>) is encoded."""
+    batch_size: int = 32
+    """Frames per forward pass."""
+    threads: int = 0
+    """torch CPU threads; 0 uses every core."""
+
+    def __post_init__(self) -> None:
+        if self.batch_size <= 0:
+            raise ValueError(f"batch_size must be positive, got {self.batch_size}")
+        if self.threads < 0:
+            raise ValueError(f"threads must be >= 0, got {self.threads}")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole `params.yaml`: one field per section."""
 
@@ -200,6 +220,10 @@ class Params:
         default_factory=lambda: {"metaworld": RenderConfig()}
     )
     """Render settings per suite (the key is the suite name, e.g. metaworld)."""
+    encoders: dict[str, EncoderOptions] = dataclasses.field(default_factory=dict)
+    """The encoders the pipeline runs, by registered name, with their options."""
+    encode: EncodeConfig = dataclasses.field(default_factory=EncodeConfig)
+    """Settings shared by every encode stage."""
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:

@@ -153,6 +153,7 @@ def add_distractors(spec: mujoco.MjSpec, value: DistractorValue) -> None:
             body.add_freejoint(name=f"{PREFIX}{index}_joint")
             mass, inertia = mass_and_inertia(obj)
             body.mass, body.inertia, body.explicitinertial = mass, inertia, True
+            body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # unset ipos is NaN
             geom.contype, geom.conaffinity, geom.condim = 1, 1, 3
         else:
             geom.contype, geom.conaffinity = 0, 0

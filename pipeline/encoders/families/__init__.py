@@ -1,0 +1,10 @@
+"""Encoder families; importing this package registers every one of them."""
+
+from pipeline.encoders.families import (  # noqa: F401
+    dinov2,
+    efficientnet_lite0,
+    r3m,
+    resnet,
+    theia,
+    vc1,
+)

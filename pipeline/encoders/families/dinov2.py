@@ -1,0 +1,67 @@
+"""DINOv2 ViT-B/14 (LVD-142M) at 224 px: global (the CLS token) and dense (16x16 patch tokens).
+
+Weights: timm's `timm/vit_base_patch14_dinov2.lvd142m` (`model.safetensors`) from the Hugging Face
+cache; timm resamples the position embedding from 518 to 224 px on load. ImageNet statistics.
+Shape legend: B frames, N = 256 patches, D = 768.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from pipeline.encoders.base import ENCODERS, EncoderOptions
+from pipeline.encoders.preprocess import Preprocess
+from pipeline.encoders.torch_encoder import TorchEncoder
+from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
+
+HF_REPO = "timm/vit_base_patch14_dinov2.lvd142m"
+SOURCE = WeightSource(
+    label="DINOv2 ViT-B/14 (LVD-142M)",
+    filename="model.safetensors",
+    hf_repo=HF_REPO,
+    fetch=f"huggingface-cli download {HF_REPO} model.safetensors",
+)
+SIZE = 224
+PREPROCESS = Preprocess(resize=SIZE, crop=SIZE, interpolation="bicubic")
+
+
+def dinov2_vitb14(options: EncoderOptions) -> tuple[nn.Module, str]:
+    """timm's ViT-B/14 at 224 px with the DINOv2 weights (or random ones)."""
+    import timm
+
+    if options.random_init:
+        return timm.create_model("vit_base_patch14_dinov2", pretrained=False, img_size=SIZE), "random-init"
+    path = resolve_weights(SOURCE, options.weights)
+    model = timm.create_model(
+        "vit_base_patch14_dinov2", pretrained=True, img_size=SIZE,
+        pretrained_cfg_overlay={"file": str(path)},
+    )  # fmt: skip
+    return model, sha256_file(path)
+
+
+class Tokens(nn.Module):
+    """(B, 3, 224, 224) -> normalised tokens; `cls` picks the CLS token, else the patch tokens."""
+
+    def __init__(self, vit: nn.Module, cls: bool) -> None:
+        super().__init__()
+        self.vit, self.cls = vit, cls
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        tokens = self.vit.forward_features(x)  # (B, 1 + N, D) after the final norm
+        return tokens[:, :1] if self.cls else tokens[:, self.vit.num_prefix_tokens :]
+
+
+@ENCODERS.register("dinov2_vitb14")
+def dinov2_global(options: EncoderOptions) -> TorchEncoder:
+    """Global: the CLS token (768-d)."""
+    vit, sha = dinov2_vitb14(options)
+    return TorchEncoder("dinov2_vitb14", "global", (1, 768), Tokens(vit, True), PREPROCESS, sha, options.dtype)
+
+
+@ENCODERS.register("dinov2_vitb14_dense")
+def dinov2_dense(options: EncoderOptions) -> TorchEncoder:
+    """Dense: the 16x16 patch tokens (768-d each)."""
+    vit, sha = dinov2_vitb14(options)
+    return TorchEncoder("dinov2_vitb14_dense", "dense", (256, 768), Tokens(vit, False), PREPROCESS,
+                        sha, options.dtype)  # fmt: skip

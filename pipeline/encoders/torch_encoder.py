@@ -1,0 +1,63 @@
+"""The adapter from a frozen torch module to the `FrozenEncoder` protocol.
+
+Shape legend: B frames, N tokens per view, D token dim.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from pipeline.encoders.base import Kind
+from pipeline.encoders.preprocess import Preprocess
+
+
+def freeze(module: nn.Module) -> nn.Module:
+    """`eval()` and no gradients, for good."""
+    module.eval()
+    module.requires_grad_(False)
+    return module
+
+
+class TorchEncoder:
+    """A stateless encoder: preprocess, run `network` (B, 3, S, S) -> (B, N, D), return float32."""
+
+    needs_segmentation = False
+
+    def __init__(
+        self,
+        name: str,
+        kind: Kind,
+        token_shape: tuple[int, int],
+        network: nn.Module,
+        preprocess: Preprocess,
+        weights_sha256: str,
+        dtype: str = "float32",
+    ) -> None:
+        self.name = name
+        self.kind = kind
+        self.token_shape = token_shape
+        self.network = freeze(network)
+        self.preprocess = preprocess
+        self.weights_sha256 = weights_sha256
+        self.dtype = dtype
+        self.preprocessing: dict[str, Any] = {**preprocess.describe(), "dtype": dtype}
+
+    def reset(self, n_streams: int) -> None:
+        """Stateless: nothing to clear."""
+
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if self.dtype == "bfloat16":
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
+        """(B, H, W, 3) uint8 -> (B, N, D) float32."""
+        x = self.preprocess(frames)
+        with torch.inference_mode(), self._autocast():
+            tokens = self.network(x)
+        return tokens.float().numpy()

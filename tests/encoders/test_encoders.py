@@ -1,0 +1,58 @@
+"""Contract tests over every registered encoder, at random init with the exact architecture."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pipeline.encoders.families  # noqa: F401
+from pipeline.encoders.base import ENCODERS, KINDS, EncoderOptions, build_encoder
+
+FRAMES = np.random.default_rng(0).integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)
+
+
+@pytest.fixture(scope="module", params=ENCODERS.names())
+def random_encoder(request):
+    return build_encoder(request.param, EncoderOptions(random_init=True))
+
+
+def test_output_matches_declared_token_shape(random_encoder):
+    out = random_encoder.encode(FRAMES)
+    assert out.shape == (2, *random_encoder.token_shape)
+    assert out.dtype == np.float32 and np.isfinite(out).all()
+    assert random_encoder.kind in KINDS
+    if random_encoder.kind == "global":
+        assert random_encoder.token_shape[0] == 1
+
+
+def test_deterministic_and_frozen(random_encoder):
+    np.testing.assert_array_equal(random_encoder.encode(FRAMES), random_encoder.encode(FRAMES))
+    network = random_encoder.network
+    assert not network.training
+    assert not any(p.requires_grad for p in network.parameters())
+    assert random_encoder.weights_sha256 == "random-init"
+
+
+def test_frames_are_independent_in_a_batch(random_encoder):
+    """A frame's tokens do not depend on the other frames of its batch (eval-mode norms)."""
+    both = random_encoder.encode(FRAMES)
+    alone = random_encoder.encode(FRAMES[1:])
+    np.testing.assert_allclose(both[1:], alone, rtol=1e-4, atol=1e-4)
+
+
+def test_bad_frames_are_refused():
+    encoder = build_encoder("efficientnet_lite0", EncoderOptions(random_init=True, image_size=64))
+    with pytest.raises(ValueError, match="uint8 \\(B, H, W, 3\\)"):
+        encoder.encode(FRAMES.astype(np.float32))
+
+
+def test_unknown_encoder_lists_known():
+    with pytest.raises(KeyError, match="known: .*dinov2_vitb14"):
+        build_encoder("dinov3")
+
+
+@pytest.mark.parametrize("size,cells", [(64, 16), (128, 64), (224, 196)])
+def test_lite0_dense_grid_follows_input_size(size, cells):
+    encoder = build_encoder("efficientnet_lite0_dense", EncoderOptions(random_init=True, image_size=size))
+    assert encoder.token_shape == (cells, 112)
+    assert encoder.encode(FRAMES[:1]).shape == (1, cells, 112)
