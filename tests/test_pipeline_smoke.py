@@ -24,7 +24,9 @@ TINY = {
             "chunk_frames": 16,
             "shard_frames": 64,
         }
-    }
+    },
+    "encoders": {"efficientnet_lite0": {"image_size": 32}},
+    "encode": {"suite": "metaworld", "batch_size": 16},
 }
 
 
@@ -64,6 +66,8 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'render@metaworld'" in first
     assert (repo / "data/demos/metaworld/zarr.json").is_file()
     assert (repo / "data/previews/metaworld/button-press.png").is_file()
+    assert "Running stage 'encode@efficientnet_lite0'" in first
+    assert (repo / "data/features/metaworld/efficientnet_lite0.zarr/zarr.json").is_file()
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"
@@ -83,3 +87,10 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "render.metaworld.demos_per_task" in run(dvc + ["params", "diff"], repo)
     third = run(dvc + ["repro"], repo)
     assert "Running stage 'render@metaworld'" in third
+    assert "Running stage 'encode@efficientnet_lite0'" in third
+
+    changed["encoders"]["efficientnet_lite0"]["dtype"] = "bfloat16"
+    (repo / "params.yaml").write_text(yaml.safe_dump(changed))
+    fourth = run(dvc + ["repro"], repo)
+    assert "Running stage 'encode@efficientnet_lite0'" in fourth
+    assert "Running stage 'render@metaworld'" not in fourth, "an encoder option must not rerender"
