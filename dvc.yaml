@@ -45,3 +45,61 @@ stages:
         - data/features/${encode.suite}/${key}.zarr
       metrics:
         - data/metrics/encode/${encode.suite}/${key}.json
+
+  train:
+    matrix:
+      encoder: ${sweep.encoders}
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/train.py --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${train.suite}
+      --features data/features/${train.suite}/${item.encoder}.zarr
+      --out data/models/policy/${train.suite}/${item.encoder}/${item.seed}
+      --metrics data/metrics/train/${train.suite}/${item.encoder}/${item.seed}.json
+    deps:
+      - stages/train.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/policies
+      - pipeline/demos/reader.py
+      - pipeline/demos/windows.py
+      - pipeline/features/reader.py
+      - data/demos/${train.suite}
+      - data/features/${train.suite}/${item.encoder}.zarr
+    params:
+      - train
+    outs:
+      - data/models/policy/${train.suite}/${item.encoder}/${item.seed}/policy
+    plots:
+      - data/models/policy/${train.suite}/${item.encoder}/${item.seed}/log.csv:
+          x: step
+          y: train_loss
+    metrics:
+      - data/metrics/train/${train.suite}/${item.encoder}/${item.seed}.json
+
+  train_blind:
+    matrix:
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/train.py --encoder blind --seed ${item.seed}
+      --demos data/demos/${train.suite}
+      --out data/models/policy/${train.suite}/blind/${item.seed}
+      --metrics data/metrics/train/${train.suite}/blind/${item.seed}.json
+    deps:
+      - stages/train.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/policies
+      - pipeline/demos/reader.py
+      - pipeline/demos/windows.py
+      - data/demos/${train.suite}
+    params:
+      - train
+    outs:
+      - data/models/policy/${train.suite}/blind/${item.seed}/policy
+    plots:
+      - data/models/policy/${train.suite}/blind/${item.seed}/log.csv:
+          x: step
+          y: train_loss
+    metrics:
+      - data/metrics/train/${train.suite}/blind/${item.seed}.json

@@ -27,3 +27,28 @@ encode:
   suite: metaworld
   batch_size: 32
   threads: 0
+
+# The policies trained and evaluated: encoders x seeds, plus the blind baseline for each seed.
+sweep:
+  encoders: [efficientnet_lite0, efficientnet_lite0_dense]
+  seeds: [0, 1]
+
+train:
+  suite: metaworld
+  history: 4
+  chunk: 10
+  width: 256
+  layers: 4
+  heads: 4
+  head_hidden: 256
+  dropout: 0.1
+  steps: 1500
+  batch_size: 64
+  lr: 0.0003
+  weight_decay: 0.01
+  warmup_steps: 100
+  val_fraction: 0.1
+  eval_every: 100
+  checkpoint_every: 500
+  text_model: all-MiniLM-L6-v2
+  threads: 0

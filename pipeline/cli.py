@@ -126,6 +126,30 @@ def encode(
 
 
 @app.command()
+@clear_errors
+def train(
+    encoder: Annotated[str, typer.Option(help="An encoder under `train.encoders`, or `blind`.")],
+    seed: Annotated[int, typer.Option(help="Training seed (one of `train.seeds`).")] = 0,
+    params: ParamsOption = Path("params.yaml"),
+    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")] = None,
+    features: Annotated[Path | None, typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr].")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder [default: data/models/policy/<suite>/<encoder>/<seed>].")] = None,
+    metrics: Annotated[Path | None, typer.Option(help="Where to write the final metrics JSON.")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing trained policy.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Train a BAKU-style policy from cached features (resumes an interrupted run)."""
+    from pipeline.config import load_params
+    from pipeline.policies.fit import fit_policy
+
+    cfg = load_params(params)
+    result = fit_policy(cfg, encoder, seed, demos, features, out, overwrite, progress)
+    typer.echo(f"{encoder} seed {seed}: train loss {result['train_loss']:.4f}, val loss "
+               f"{result['val_loss']:.4f}, {result['samples_per_second']:.0f} samples/s")  # fmt: skip
+    write_metrics(metrics, result)
+
+
+@app.command()
 def encoders() -> None:
     """List the registered encoders with their kind and token shape (random init, no download)."""
     import pipeline.encoders.families  # noqa: F401

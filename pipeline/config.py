@@ -213,6 +213,73 @@ class EncodeConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """The train stage: a BAKU-style policy per (encoder, seed), from cached features."""
+
+    suite: str = "metaworld"
+    """Suite whose demo and feature stores are used."""
+    history: int = 4
+    """H: observation steps seen by the policy (paper: 4)."""
+    chunk: int = 10
+    """C: future actions predicted per step (paper: 10)."""
+    width: int = 256
+    """Transformer width."""
+    layers: int = 8
+    """Transformer layers (paper: 8)."""
+    heads: int = 4
+    """Attention heads (paper: 4)."""
+    head_hidden: int = 256
+    """Hidden size of the action head MLP (paper: 256)."""
+    dropout: float = 0.1
+    steps: int = 2000
+    """Optimiser steps."""
+    batch_size: int = 64
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    warmup_steps: int = 100
+    val_fraction: float = 0.1
+    """Share of each task's episodes held out for the validation loss."""
+    eval_every: int = 100
+    """Steps between validation losses."""
+    checkpoint_every: int = 500
+    """Steps between resumable checkpoints."""
+    text_model: str = "all-MiniLM-L6-v2"
+    """Sentence embedding model of the instructions (any Hugging Face text model)."""
+    threads: int = 0
+    """torch CPU threads; 0 uses every core."""
+
+    def __post_init__(self) -> None:
+        for name in ("history", "chunk", "width", "layers", "heads", "head_hidden", "steps",
+                     "batch_size", "eval_every", "checkpoint_every"):  # fmt: skip
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.width % self.heads:
+            raise ValueError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
+        if not 0 <= self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.lr <= 0 or not 0 <= self.dropout < 1:
+            raise ValueError(f"lr must be > 0 and dropout in [0, 1), got {self.lr}, {self.dropout}")
+        if self.warmup_steps < 0 or self.threads < 0:
+            raise ValueError("warmup_steps and threads must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """Which policies the pipeline trains and evaluates: encoders x seeds (DVC matrix stages)."""
+
+    encoders: tuple[str, ...] = ()
+    """Encoders (names under `encoders:`) to train policies on."""
+    seeds: tuple[int, ...] = (0,)
+    """Training seeds; one policy each per encoder (and for the blind baseline)."""
+
+    def __post_init__(self) -> None:
+        if len(set(self.seeds)) != len(self.seeds) or len(set(self.encoders)) != len(self.encoders):
+            raise ValueError(f"encoders and seeds must not repeat: {list(self.encoders)}, {list(self.seeds)}")
+        if not self.seeds:
+            raise ValueError("seeds must name at least one seed")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole `params.yaml`: one field per section."""
 
@@ -224,6 +291,15 @@ class Params:
     """The encoders the pipeline runs, by registered name, with their options."""
     encode: EncodeConfig = dataclasses.field(default_factory=EncodeConfig)
     """Settings shared by every encode stage."""
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    """Settings of the train stages."""
+    sweep: SweepConfig = dataclasses.field(default_factory=SweepConfig)
+    """The encoders x seeds the pipeline trains and evaluates."""
+
+    def __post_init__(self) -> None:
+        unknown = [e for e in self.sweep.encoders if e not in self.encoders]
+        if unknown:
+            raise ValueError(f"sweep.encoders {unknown} are not under `encoders:` ({sorted(self.encoders)})")
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:

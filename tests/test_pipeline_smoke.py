@@ -27,6 +27,9 @@ TINY = {
     },
     "encoders": {"efficientnet_lite0": {"image_size": 32}},
     "encode": {"suite": "metaworld", "batch_size": 16},
+    "sweep": {"encoders": ["efficientnet_lite0"], "seeds": [0]},
+    "train": {"suite": "metaworld", "steps": 5, "batch_size": 8, "width": 32, "layers": 1, "heads": 2, "head_hidden": 32,
+              "history": 2, "chunk": 4, "eval_every": 5, "checkpoint_every": 5, "val_fraction": 0.0},
 }
 
 
@@ -68,6 +71,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert (repo / "data/previews/metaworld/button-press.png").is_file()
     assert "Running stage 'encode@efficientnet_lite0'" in first
     assert (repo / "data/features/metaworld/efficientnet_lite0.zarr/zarr.json").is_file()
+    assert "Running stage 'train@efficientnet_lite0-0'" in first
+    assert "Running stage 'train_blind@0'" in first
+    assert (repo / "data/models/policy/metaworld/efficientnet_lite0/0/policy/model.safetensors").is_file()
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"
@@ -94,3 +100,5 @@ def test_dvc_repro_tiny_profile(tmp_path):
     fourth = run(dvc + ["repro"], repo)
     assert "Running stage 'encode@efficientnet_lite0'" in fourth
     assert "Running stage 'render@metaworld'" not in fourth, "an encoder option must not rerender"
+    assert "Running stage 'train@efficientnet_lite0-0'" in fourth
+    assert "Running stage 'train_blind@0'" not in fourth, "an encoder option must not retrain blind"

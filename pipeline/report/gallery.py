@@ -1,7 +1,8 @@
 """A labelled PNG grid of tasks (rows) x conditions (columns), one first frame per cell.
 
-Each cell is the first frame of the episode `seed`, built with `make_env` under the condition's
-value drawn from `pool`, so the grid shows exactly what an evaluation episode starts from.
+Row `task` shows the task's first episode of the seed split that goes with `pool` (demo seeds for
+train values, eval seeds for eval values); each cell is built with `make_env` under the
+condition's value for that episode, so the grid shows what those episodes start from.
 Shape legend: H, W image height and width.
 """
 
@@ -15,8 +16,10 @@ import numpy as np
 
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import PoolName, make_env
+from pipeline.seeding import seed_for
 
 CELL_INCHES = 1.8
+SPLIT_OF_POOL = {"train": "demo", "eval": "eval"}
 
 
 def first_frame(
@@ -75,7 +78,7 @@ def condition_gallery(
         camera: the camera every cell is rendered from.
         out_png: where the PNG goes (parent folders are created).
         pool: which pool the condition values are drawn from.
-        seed: the episode seed of every cell (object layout and condition value).
+        seed: base seed; row `task` shows episode `seed_for(SPLIT_OF_POOL[pool], seed, task, 0)`.
 
     Returns:
         The path of the written PNG.
@@ -83,5 +86,6 @@ def condition_gallery(
     if not tasks or not conditions:
         raise ValueError(f"a gallery needs tasks and conditions, got {tasks!r} x {conditions!r}")
     single = replace(settings, cameras=(camera,), segmentation=False)
-    frames = [[first_frame(t, c, single, pool, seed) for c in conditions] for t in tasks]
+    seeds = {t: seed_for(SPLIT_OF_POOL[pool], seed, t, 0) for t in tasks}
+    frames = [[first_frame(t, c, single, pool, seeds[t]) for c in conditions] for t in tasks]
     return save_grid(frames, list(tasks), list(conditions), Path(out_png))

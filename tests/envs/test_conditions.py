@@ -20,6 +20,7 @@ from PIL import Image
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import CONDITIONS, build_condition, describe, make_env
 from pipeline.envs.conditions.distractors import PREFIX
+from pipeline.envs.conditions.lighting import LightingValue
 from pipeline.envs.metaworld import MetaWorldEnv
 from pipeline.envs.metaworld_tasks import PAPER_TASKS
 from pipeline.report.gallery import condition_gallery
@@ -172,7 +173,7 @@ def test_distractor_pools_use_disjoint_colours(name: str) -> None:
     assert _far_apart(colours["train"], colours["eval"], gap=0.05)
 
 
-def _lighting_parameter(value) -> float:
+def _lighting_parameter(value: LightingValue) -> float:
     """The parameter that a lighting value's kind varies: scale, tint hue or key-light height."""
     if value.kind in ("brighter", "darker"):
         return value.scale
@@ -252,7 +253,10 @@ def test_distractors_keep_clear_of_the_task(task: str, name: str) -> None:
         for seed in range(3):
             env.reset(seed)
             raw = env.raw
-            key_points = np.array([raw.tcp_center, raw.obj_init_pos, raw._target_pos])[:, :2]
+            task_bodies = [n for n in env.entities[3:] if not n.startswith(PREFIX)]
+            origins = [raw.data.body(n).xpos for n in task_bodies]
+            key_points = np.array([raw.tcp_center, raw.obj_init_pos, raw._target_pos, *origins])
+            key_points = key_points[:, :2]
             pos = _distractor_xy(env, len(value.objects))
             on_table = pos[:, 0] < 1.0  # the others are parked on the floor, out of sight
             assert on_table.sum() >= 1

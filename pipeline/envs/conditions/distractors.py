@@ -42,6 +42,14 @@ class Distractor:
     half_height: float
     rgb: tuple[float, float, float]
 
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ValueError(f"unknown distractor shape {self.shape!r}; known: {list(SHAPES)}")
+        if self.radius <= 0 or self.half_height <= 0:
+            raise ValueError(
+                f"distractor sizes must be positive, got {self.radius}, {self.half_height}"
+            )
+
 
 @dataclass(frozen=True)
 class DistractorValue:
@@ -59,6 +67,11 @@ class DistractorPool:
     shapes: tuple[str, ...]
     palette: tuple[tuple[float, float, float], ...]
 
+    def __post_init__(self) -> None:
+        unknown = [s for s in self.shapes if s not in SHAPES]
+        if unknown or not self.shapes or not self.palette:
+            raise ValueError(f"a pool needs known shapes {list(SHAPES)} and colours, got {self}")
+
 
 @dataclass(frozen=True)
 class Level:
@@ -74,7 +87,7 @@ class Level:
 
 
 LEVELS: dict[str, Level] = {
-    "easy": Level(count=(1, 3), radius=(0.015, 0.025), band=(0.2, 1.0)),
+    "easy": Level(count=(1, 3), radius=(0.02, 0.03), band=(0.2, 1.0)),
     "hard": Level(count=(4, 8), radius=(0.03, 0.045), band=(0.12, 0.22)),
 }
 TRAIN = DistractorPool(

@@ -1,9 +1,9 @@
 """Where distractors may go: the task's layout after reset, and seeded rejection sampling.
 
 The layout is read from the raw MetaWorld env: the hand (tcp), the object's and the goal's
-positions, and the world-frame footprint of every geom of the task's own bodies. A spot is
-accepted when it keeps clear of all of them and of the distractors already placed.
-Shape legend: G task geoms, 2 = xy.
+positions, the origin of every task body, and the world-frame footprint of every geom of the
+task's own bodies. A spot is accepted when it keeps clear of all of them and of the distractors
+already placed. Shape legend: G task geoms, K task bodies, 2 = xy.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pipeline.envs.metaworld_tasks import ROBOT_ROOT, TABLE_BODIES
 # Table-top area where distractors are placed (the table spans x +-0.7, y 0.2..1.0, top at z 0).
 TABLE_X = (-0.5, 0.5)
 TABLE_Y = (0.35, 0.92)
-KEY_POINT_CLEARANCE = 0.12  # from hand, object and goal, in xy, beyond the distractor's radius
+KEY_POINT_CLEARANCE = 0.12  # from hand, object, goal and task bodies, in xy, beyond the radius
 GEOM_CLEARANCE = 0.04  # from the footprint of any task geom, beyond the distractor's radius
 GAP = 0.02  # between two distractors, beyond their radii
 NOT_TASK_BODIES = TABLE_BODIES | {ROBOT_ROOT, "mocap"}
@@ -30,22 +30,23 @@ class Layout:
     """The task's layout in the table plane."""
 
     path: np.ndarray  # (3, 2) hand -> object -> goal polyline
+    bodies: np.ndarray  # (K, 2) origins of the task's top-level bodies
     boxes: np.ndarray  # (G, 2, 2) per task geom: xy centre, xy half-extent
 
 
-def _task_geoms(model: mujoco.MjModel, prefix: str) -> np.ndarray:
-    """Ids of geoms whose top-level body belongs to the task (not table, robot or distractor)."""
+def _task_bodies(model: mujoco.MjModel, prefix: str) -> np.ndarray:
+    """(nbody,) whether each body's top-level body belongs to the task (not table, robot or
+    distractor)."""
     roots = np.arange(model.nbody)
     while np.any(model.body_parentid[roots] != 0):
         roots = np.where(model.body_parentid[roots] != 0, model.body_parentid[roots], roots)
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(r)) or "" for r in roots]
-    task_body = np.array(
+    return np.array(
         [
             root != 0 and name not in NOT_TASK_BODIES and not name.startswith(prefix)
             for root, name in zip(roots, names, strict=True)
         ]
     )
-    return np.flatnonzero(task_body[model.geom_bodyid])
 
 
 def _footprints(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> np.ndarray:
@@ -61,7 +62,10 @@ def read_layout(raw_env: Any, prefix: str) -> Layout:
     model, data = raw_env.model, raw_env.data
     points = [raw_env.tcp_center, raw_env.obj_init_pos, raw_env._target_pos]
     path = np.array([np.asarray(p, dtype=np.float64)[:2] for p in points if p is not None])
-    return Layout(path=path, boxes=_footprints(model, data, _task_geoms(model, prefix)))
+    task = _task_bodies(model, prefix)
+    top_level = task & (model.body_parentid == 0)
+    geoms = np.flatnonzero(task[model.geom_bodyid])
+    return Layout(path, data.xpos[top_level, :2].copy(), _footprints(model, data, geoms))
 
 
 def path_distance(xy: np.ndarray, path: np.ndarray) -> float:
@@ -72,6 +76,11 @@ def path_distance(xy: np.ndarray, path: np.ndarray) -> float:
         t = float(np.clip(np.dot(xy - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
         best = min(best, float(np.linalg.norm(a + t * ab - xy)))
     return best
+
+
+def point_distance(xy: np.ndarray, points: np.ndarray) -> float:
+    """Distance in the plane from `xy` (2,) to the nearest of `points` (K, 2); inf if none."""
+    return float(np.min(np.linalg.norm(points - xy, axis=1))) if len(points) else float("inf")
 
 
 def box_distance(xy: np.ndarray, boxes: np.ndarray) -> float:
@@ -92,6 +101,8 @@ def accepts(
     """Whether a distractor of `radius` fits at `xy`, `band` (low, high) away from the task path."""
     to_path = path_distance(xy, layout.path) - radius
     if not max(band[0], KEY_POINT_CLEARANCE) <= to_path <= band[1]:
+        return False
+    if point_distance(xy, layout.bodies) < radius + KEY_POINT_CLEARANCE:
         return False
     if box_distance(xy, layout.boxes) < radius + GEOM_CLEARANCE:
         return False

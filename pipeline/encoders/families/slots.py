@@ -1,0 +1,272 @@
+"""Slot encoders: k-means slots, oracle slots, our DINOSAUR*/VIDEOSAUR* and the released ones.
+
+All read a frozen backbone's patch grid (EfficientNet-Lite0 stride 16 by default) and return
+K tokens per frame plus K masks on the patch grid (`mask_shape = (K, h, w)`):
+- `kmeans_slots`: per-frame k-means of the patch features into K groups, features mask-pooled.
+- `oracle_slots`: features pooled inside MuJoCo's ground-truth masks (robot, table, then each task
+  object and distractor in entity-id order; empty slots are zeros). The segmentation map is resized
+  and centre-cropped exactly as the frames, then area-pooled onto the patch grid.
+- `dinosaur` / `videosaur`: a checkpoint folder of `manirep pretrain` (`extra['checkpoint']`, or
+  `weights`); VIDEOSAUR is stateful: `reset(n)` starts n streams, each `encode` call is one step.
+- `dinosaur_dinov2` / `videosaur_dinov2`: released checkpoints (`.ckpt`, `extra['checkpoint']`
+  or `weights`) over DINOv2 ViT-B/14 at 224 px; `extra['slots']` gives their slot count.
+Options in `extra`: slots (K), stride (8 or 16, Lite0), iters (k-means), masks ('decoder' or
+'grouping'). Shape legend: B frames, K slots, D token dim, N = h * w patches.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from pipeline.encoders.base import ENCODERS, EncoderOptions
+from pipeline.encoders.torch_encoder import freeze
+
+DEFAULT_SIZE = 224
+DEFAULT_SLOTS = 8
+
+
+class SlotEncoder:
+    """Backbone patch grid -> K slots: subclasses implement `_slots(features, frames, seg)`."""
+
+    kind = "slots"
+    needs_segmentation = False
+    stateful = False
+
+    def __init__(self, name: str, backbone: Any, n_slots: int, dim: int, network: nn.Module,
+                 weights_sha256: str, describe: dict[str, Any]) -> None:  # fmt: skip
+        self.name, self.backbone, self.n_slots = name, backbone, n_slots
+        self.token_shape = (n_slots, dim)
+        self.mask_shape = (n_slots, *backbone.grid)
+        self.network = freeze(network)
+        self.weights_sha256 = weights_sha256
+        self.preprocessing = {"backbone": backbone.describe(), **describe}
+
+    def reset(self, n_streams: int) -> None:
+        """Stateless by default: nothing to clear."""
+
+    def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
+        """(B, H, W, 3) uint8 [+ (B, H, W) ids] -> (B, K, D) float32."""
+        return self.encode_with_masks(frames, seg)[0]
+
+    def encode_with_masks(self, frames: np.ndarray, seg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """-> tokens (B, K, D) float32 and masks (B, K, h, w) float32 on the patch grid."""
+        with torch.inference_mode():
+            features = self.backbone(frames)
+            tokens, masks = self._slots(features, seg)
+        return tokens.float().numpy(), masks.reshape(len(frames), *self.mask_shape).float().numpy()
+
+    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+
+def pool(features: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    """(B, N, D) features, (B, K, N) non-negative masks -> (B, K, D) mask-weighted means (0 if empty)."""
+    mass = masks.sum(-1, keepdim=True)
+    return torch.einsum("bkn,bnd->bkd", masks, features) / mass.clamp_min(1e-6)
+
+
+def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
+    """(B, N, D) -> (B, N) cluster ids: farthest-point init from the point nearest the mean, Lloyd
+    iterations, clusters ordered by size (largest first). Deterministic; per-sample independent."""
+    b, n, _ = x.shape
+    first = (x - x.mean(1, keepdim=True)).pow(2).sum(-1).argmin(1)
+    picks = [first]
+    dist = torch.cdist(x, x[torch.arange(b), first][:, None]).squeeze(-1)
+    for _ in range(1, k):
+        picks.append(dist.argmax(1))
+        dist = torch.minimum(dist, torch.cdist(x, x[torch.arange(b), picks[-1]][:, None]).squeeze(-1))
+    centers = torch.stack([x[torch.arange(b), p] for p in picks], 1)
+    for _ in range(iters):
+        assign = torch.cdist(x, centers).argmin(-1)
+        onehot = torch.nn.functional.one_hot(assign, k).float()
+        count = onehot.sum(1)[..., None]
+        centers = torch.where(count > 0, torch.einsum("bnk,bnd->bkd", onehot, x) / count.clamp_min(1), centers)
+    assign = torch.cdist(x, centers).argmin(-1)
+    sizes = torch.nn.functional.one_hot(assign, k).sum(1)
+    rank = torch.argsort(torch.argsort(-sizes, dim=1, stable=True), dim=1)
+    return torch.gather(rank, 1, assign)
+
+
+class KMeansSlots(SlotEncoder):
+    def __init__(self, backbone: Any, n_slots: int, iters: int) -> None:
+        super().__init__("kmeans_slots", backbone, n_slots, backbone.dim, backbone.network,
+                         backbone.weights_sha256, {"kmeans_iters": iters})  # fmt: skip
+        self.iters = iters
+
+    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+        assign = kmeans(torch.nn.functional.normalize(features, dim=-1), self.n_slots, self.iters)
+        masks = torch.nn.functional.one_hot(assign, self.n_slots).permute(0, 2, 1).float()
+        return pool(features, masks), masks
+
+
+class OracleSlots(SlotEncoder):
+    needs_segmentation = True
+
+    def __init__(self, backbone: Any, n_slots: int) -> None:
+        if n_slots < 2:
+            raise ValueError(f"oracle slots need at least 2 slots (robot, table), got {n_slots}")
+        self.ids = [2, 1, *range(3, n_slots + 1)]  # robot, table, then objects and distractors
+        super().__init__("oracle_slots", backbone, n_slots, backbone.dim, backbone.network,
+                         backbone.weights_sha256, {"slot_entities": ["robot", "table", "entity ids 3.."]})  # fmt: skip
+
+    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+        from pipeline.slots.data import entity_fractions, seg_to_input
+
+        if seg is None:
+            raise ValueError("oracle_slots needs the segmentation map (render the demos with segmentation: true)")
+        if len(seg) != len(features):
+            raise ValueError(f"{len(features)} frames but {len(seg)} segmentation maps")
+        fractions = entity_fractions(seg_to_input(seg, self.backbone.preprocess), self.ids, self.backbone.grid)
+        masks = fractions.flatten(2)
+        return pool(features, masks), masks
+
+
+class LearnedSlots(SlotEncoder):
+    """DINOSAUR (per frame) or VIDEOSAUR (stateful across frames) over the backbone's grid."""
+
+    def __init__(self, name: str, backbone: Any, model: nn.Module, sha: str, video: bool, masks: str,
+                 describe: dict[str, Any]) -> None:  # fmt: skip
+        if masks not in ("decoder", "grouping"):
+            raise ValueError(f"masks must be 'decoder' or 'grouping', got {masks!r}")
+        slot_dim = model.initializer.dim
+        super().__init__(name, backbone, model.n_slots, slot_dim, model, sha, {**describe, "masks": masks})
+        self.model, self.video, self.masks = model, video, masks
+        self.stateful = video
+        self._state: torch.Tensor | None = None
+        self._generator = torch.Generator().manual_seed(0)
+
+    def reset(self, n_streams: int) -> None:
+        """New episodes: VIDEOSAUR forgets its slots (and re-seeds a random initializer)."""
+        self._state, self._streams = None, n_streams
+        self._generator.manual_seed(0)
+
+    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+        if not self.video:
+            out = self.model.group(features, generator=self._generator.manual_seed(0))
+        else:
+            if self._state is not None and len(self._state) != len(features):
+                raise ValueError(f"{len(self._state)} streams are running, got {len(features)} frames; call reset")
+            out = self.model.step(features, self._state, self._generator)
+            self._state = out["predicted"]
+        masks = self.model.decoder(out["slots"])["masks"] if self.masks == "decoder" else out["masks"]
+        return out["slots"], masks
+
+
+def _backbone(name: str, stride: int, size: int, options: EncoderOptions) -> Any:
+    from pipeline.slots.data import build_backbone
+
+    return build_backbone(name, stride, size, options.extra.get("backbone_weights"), options.random_init)
+
+
+def _lite0(options: EncoderOptions) -> Any:
+    size = options.image_size or DEFAULT_SIZE
+    return _backbone("efficientnet_lite0", int(options.extra.get("stride", 16)), size, options)
+
+
+@ENCODERS.register("kmeans_slots")
+def kmeans_slots(options: EncoderOptions) -> KMeansSlots:
+    """Slots: per-frame k-means of Lite0 stride-16 patch features (K=8), mask-pooled (112-d)."""
+    return KMeansSlots(_lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)),
+                       int(options.extra.get("iters", 10)))  # fmt: skip
+
+
+@ENCODERS.register("oracle_slots")
+def oracle_slots(options: EncoderOptions) -> OracleSlots:
+    """Slots: Lite0 features pooled in ground-truth masks (robot, table, objects; needs segmentation)."""
+    return OracleSlots(_lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)))
+
+
+def _checkpoint_folder(options: EncoderOptions) -> Path:
+    path = options.extra.get("checkpoint") or options.weights
+    if path is None:
+        raise ValueError("a trained slot model needs extra: {checkpoint: <folder of manirep pretrain>}")
+    path = Path(path).expanduser()
+    return path.parent if path.is_file() else path
+
+
+def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
+    from pipeline.encoders.weights import sha256_file
+    from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
+    from pipeline.slots.config import PretrainConfig
+    from pipeline.slots.data import build_backbone
+
+    masks = options.extra.get("masks", "decoder")
+    if options.random_init:
+        cfg = PretrainConfig(model="videosaur" if video else "dinosaur", image_size=options.image_size or DEFAULT_SIZE,
+                             n_slots=int(options.extra.get("slots", DEFAULT_SLOTS)))  # fmt: skip
+        backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True)
+        model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
+        return LearnedSlots(name, backbone, model, "random-init", video, masks, {"checkpoint": None})
+    folder = _checkpoint_folder(options)
+    model, cfg, meta = load_checkpoint(folder)
+    if cfg.model != ("videosaur" if video else "dinosaur"):
+        raise ValueError(f"{folder} holds a {cfg.model} model, not {name}")
+    want = meta["backbone"]
+    backbone = build_backbone(want["name"], want["stride"], want["preprocess"]["crop"],
+                              options.extra.get("backbone_weights"))  # fmt: skip
+    if backbone.weights_sha256 != want["weights_sha256"]:
+        raise ValueError(f"{folder} was trained on backbone weights {want['weights_sha256'][:12]}, "
+                         f"these are {backbone.weights_sha256[:12]}")  # fmt: skip
+    return LearnedSlots(name, backbone, model, sha256_file(folder / WEIGHTS), video, masks,
+                        {"checkpoint": str(folder)})  # fmt: skip
+
+
+@ENCODERS.register("dinosaur")
+def dinosaur(options: EncoderOptions) -> LearnedSlots:
+    """Slots: our DINOSAUR* (checkpoint of `manirep pretrain`, extra.checkpoint), per frame."""
+    return _ours("dinosaur", False, options)
+
+
+@ENCODERS.register("videosaur")
+def videosaur(options: EncoderOptions) -> LearnedSlots:
+    """Slots: our VIDEOSAUR* (checkpoint of `manirep pretrain`), stateful across the frames of an episode."""
+    return _ours("videosaur", True, options)
+
+
+def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
+    from pipeline.encoders.weights import sha256_file
+    from pipeline.slots.data import build_backbone
+    from pipeline.slots.released import load_released
+
+    n_slots = int(options.extra.get("slots", 7))
+    if options.random_init:
+        backbone = build_backbone("dinov2_vitb14", 14, 224, random_init=True)
+        from pipeline.slots.checkpoint import build_model
+        from pipeline.slots.config import PAPER
+
+        cfg = PAPER if video else PAPER.__class__(**{**PAPER.__dict__, "model": "dinosaur"})
+        model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
+        return LearnedSlots(name, backbone, model, "random-init", video, options.extra.get("masks", "decoder"), {})
+    path = options.extra.get("checkpoint") or options.weights
+    if path is None:
+        raise ValueError(f"{name} needs the released .ckpt (extra.checkpoint); fetch it from the Hugging Face "
+                         "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)")  # fmt: skip
+    model, vit_state = load_released(path, video, n_slots, int(options.extra.get("iters", 3)))
+    backbone = build_backbone("dinov2_vitb14", 14, 224, options.extra.get("backbone_weights"),
+                              random_init=bool(vit_state))  # fmt: skip
+    if vit_state:
+        result = backbone.network.vit.load_state_dict(vit_state, strict=False)
+        if result.missing_keys:
+            raise KeyError(f"{path}: backbone weights lack {result.missing_keys[:5]}...")
+    if model.n_patches != backbone.grid[0] * backbone.grid[1]:
+        raise ValueError(f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
+                         f"{backbone.grid[0] * backbone.grid[1]}")  # fmt: skip
+    return LearnedSlots(name, backbone, model, sha256_file(path), video, options.extra.get("masks", "decoder"),
+                        {"checkpoint": str(path), "released": True})  # fmt: skip
+
+
+@ENCODERS.register("dinosaur_dinov2")
+def dinosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
+    """Slots: the released DINOSAUR (COCO) over DINOv2 ViT-B/14 (extra.checkpoint: the .ckpt)."""
+    return _released("dinosaur_dinov2", False, options)
+
+
+@ENCODERS.register("videosaur_dinov2")
+def videosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
+    """Slots: the released VIDEOSAUR (YT-VIS) over DINOv2 ViT-B/14, stateful (extra.checkpoint: the .ckpt)."""
+    return _released("videosaur_dinov2", True, options)

@@ -1,0 +1,1 @@
+"""Policies over cached token sets: the BAKU-style transformer, its normalisation and runner."""

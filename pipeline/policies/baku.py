@@ -1,0 +1,117 @@
+"""A BAKU-style multi-task policy over token sets (Haldar et al. 2024), as adapted in the paper.
+
+Sequence: [task] then, for each of H steps, [tokens of view 1] ... [tokens of view V] [proprio]
+[action]; a causal minGPT trunk; a deterministic MLP head on every action token predicts a chunk
+of C future actions. Global (N = 1), dense (N patches) and slot (N = K) inputs enter the same way:
+a per-kind linear projection to the model width, plus learned position embeddings over the
+sequence (which tell patches, views and steps apart), so no kind is favoured.
+Shape legend: B batch, H history, V views, N tokens per view, D token dim, P proprio, E text dim,
+W model width, L sequence length, C chunk, A action dim.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class BakuConfig:
+    """Architecture of the policy (paper: 8 layers, 4 heads, head MLP 256, C = 10, H = 4)."""
+
+    kind: str  # global | dense | slots | blind
+    views: int
+    tokens: int  # N per view (0 for blind)
+    token_dim: int  # D (0 for blind)
+    proprio_dim: int
+    text_dim: int
+    action_dim: int
+    history: int = 4
+    chunk: int = 10
+    width: int = 256
+    layers: int = 8
+    heads: int = 4
+    head_hidden: int = 256
+    dropout: float = 0.1
+
+    @property
+    def step_tokens(self) -> int:
+        """Tokens per history step: V * N image tokens, proprio, action."""
+        return self.views * self.tokens + 2
+
+    @property
+    def length(self) -> int:
+        return 1 + self.history * self.step_tokens
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class Block(nn.Module):
+    """Pre-norm transformer block with causal self-attention (minGPT)."""
+
+    def __init__(self, width: int, heads: int, dropout: float) -> None:
+        super().__init__()
+        self.norm1 = nn.LayerNorm(width)
+        self.attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.norm2 = nn.LayerNorm(width)
+        self.mlp = nn.Sequential(
+            nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width), nn.Dropout(dropout)
+        )
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        h = self.norm1(x)
+        x = x + self.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
+        return x + self.mlp(self.norm2(x))
+
+
+class BakuPolicy(nn.Module):
+    """(tokens, proprio, task embedding) -> chunks of normalised actions at every step."""
+
+    def __init__(self, cfg: BakuConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        w = cfg.width
+        self.image_proj = nn.Linear(cfg.token_dim, w) if cfg.kind != "blind" else None
+        self.proprio_proj = nn.Linear(cfg.proprio_dim, w)
+        self.task_proj = nn.Linear(cfg.text_dim, w)
+        self.action_token = nn.Parameter(torch.zeros(1, 1, w))
+        self.position = nn.Parameter(torch.zeros(1, cfg.length, w))
+        self.drop = nn.Dropout(cfg.dropout)
+        self.blocks = nn.ModuleList(Block(w, cfg.heads, cfg.dropout) for _ in range(cfg.layers))
+        self.norm = nn.LayerNorm(w)
+        self.head = nn.Sequential(
+            nn.Linear(w, cfg.head_hidden), nn.GELU(),
+            nn.Linear(cfg.head_hidden, cfg.head_hidden), nn.GELU(),
+            nn.Linear(cfg.head_hidden, cfg.chunk * cfg.action_dim),
+        )  # fmt: skip
+        causal = torch.triu(torch.ones(cfg.length, cfg.length, dtype=torch.bool), diagonal=1)
+        self.register_buffer("causal", causal, persistent=False)
+        nn.init.normal_(self.position, std=0.02)
+        nn.init.normal_(self.action_token, std=0.02)
+
+    def sequence(self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """(B, H, V, N, D), (B, H, P), (B, E) -> (B, L, W) input sequence."""
+        b, h = proprio.shape[:2]
+        parts = []
+        if self.image_proj is not None:
+            image = self.image_proj(tokens).flatten(2, 3)  # (B, H, V*N, W)
+            parts.append(image)
+        parts.append(self.proprio_proj(proprio)[:, :, None])  # (B, H, 1, W)
+        parts.append(self.action_token.expand(b, h, -1)[:, :, None])
+        steps = torch.cat(parts, dim=2).flatten(1, 2)  # (B, H * step_tokens, W)
+        x = torch.cat([self.task_proj(task)[:, None], steps], dim=1)
+        return self.drop(x + self.position)
+
+    def forward(self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """Predicted chunks at every step: (B, H, C, A) normalised actions."""
+        x = self.sequence(tokens, proprio, task)
+        for block in self.blocks:
+            x = block(x, self.causal)
+        x = self.norm(x)
+        action_at = 1 + torch.arange(self.cfg.history, device=x.device) * self.cfg.step_tokens
+        action_at = action_at + self.cfg.step_tokens - 1
+        out = self.head(x[:, action_at])  # (B, H, C*A)
+        return out.view(*out.shape[:2], self.cfg.chunk, self.cfg.action_dim)

@@ -1,0 +1,72 @@
+"""The train stage's wiring: resolve stores and paths, embed instructions, build and train.
+
+`blind` trains the same policy with the image tokens removed (proprio and task only), the
+baseline that says how much vision contributes.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from pipeline.config import Params
+from pipeline.demos.reader import DemoStore
+from pipeline.features.reader import FeatureStore
+from pipeline.policies.baku import BakuConfig
+from pipeline.policies.data import load_policy_data
+from pipeline.policies.text import embed_instructions
+from pipeline.policies.train import TrainSettings, train_policy
+
+BLIND = "blind"
+
+
+def policy_dir(suite: str, encoder: str, seed: int) -> Path:
+    """Where the train stage writes the policy of (encoder, seed)."""
+    return Path("data/models/policy") / suite / encoder / str(seed)
+
+
+def fit_policy(
+    cfg: Params,
+    encoder: str,
+    seed: int,
+    demos: Path | None = None,
+    features: Path | None = None,
+    out: Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train the policy of (`encoder`, `seed`) as the `train` section says; returns its metrics."""
+    t = cfg.train
+    if encoder != BLIND and encoder not in cfg.encoders:
+        raise ValueError(f"encoder {encoder!r} is not under `encoders:`; known: {sorted(cfg.encoders)} or {BLIND!r}")
+    if t.threads:
+        torch.set_num_threads(t.threads)
+    store = DemoStore(demos or Path("data/demos") / t.suite)
+    feature_store = None
+    if encoder != BLIND:
+        feature_store = FeatureStore(features or Path("data/features") / t.suite / f"{encoder}.zarr",
+                                     expect_encoder={"name": encoder}, expect_source=store.fingerprint)  # fmt: skip
+    data = load_policy_data(store, feature_store)
+    out = out or policy_dir(t.suite, encoder, seed)
+    if overwrite and out.exists():
+        shutil.rmtree(out)
+    encoder_attrs = {} if feature_store is None else {k: feature_store.encoder[k] for k in
+                                                     ("name", "kind", "token_shape", "weights_sha256")}  # fmt: skip
+    kind = BLIND if feature_store is None else feature_store.kind
+    tokens, dim = (0, 0) if feature_store is None else feature_store.token_shape
+    embeddings = embed_instructions(data.instructions, t.text_model)
+    arch = BakuConfig(
+        kind=kind, views=len(store.cameras), tokens=tokens, token_dim=dim,
+        proprio_dim=data.proprio.shape[1], text_dim=embeddings.shape[1],
+        action_dim=data.actions.shape[1], history=t.history, chunk=t.chunk, width=t.width,
+        layers=t.layers, heads=t.heads, head_hidden=t.head_hidden, dropout=t.dropout,
+    )  # fmt: skip
+    settings = TrainSettings(t.steps, t.batch_size, t.lr, t.weight_decay, t.warmup_steps,
+                             t.val_fraction, t.eval_every, t.checkpoint_every, seed)  # fmt: skip
+    work = out.parent / f".{out.name}.resume"
+    metrics = train_policy(data, arch, settings, embeddings, encoder_attrs, out, work, progress)
+    shutil.rmtree(work, ignore_errors=True)
+    return {"encoder": encoder, "seed": seed, **metrics}

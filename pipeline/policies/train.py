@@ -1,0 +1,190 @@
+"""Train a BAKU-style policy from cached features: AdamW, resumable, held-out validation loss.
+
+The run keeps `<work>/last/` (model and optimizer state) every `checkpoint_every` steps, resumes
+from it when the request is the same, and writes `<out>/policy/` (the final checkpoint) and
+`<out>/log.csv` (step, train and validation loss) for DVC plots. A non-finite loss
+stops the run with a message and leaves the last good checkpoint in place.
+Shape legend: B batch, H history, C chunk, A action.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
+from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
+from pipeline.policies.normalize import Normalizer
+from pipeline.storage import digest_json
+
+
+class NonFiniteLoss(RuntimeError):
+    """The training loss became NaN or infinite."""
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Optimisation settings (the `train` params section supplies them)."""
+
+    steps: int
+    batch_size: int
+    lr: float
+    weight_decay: float
+    warmup_steps: int
+    val_fraction: float
+    eval_every: int
+    checkpoint_every: int
+    seed: int
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over valid (B, H, C) entries of (B, H, C, A) chunks."""
+    err = ((pred - target) ** 2).mean(-1)
+    return (err * valid).sum() / valid.sum().clamp(min=1)
+
+
+def learning_rate(step: int, s: TrainSettings) -> float:
+    """Linear warm-up to `s.lr`, then cosine decay to zero at `s.steps`."""
+    if step < s.warmup_steps:
+        return s.lr * (step + 1) / s.warmup_steps
+    progress = (step - s.warmup_steps) / max(1, s.steps - s.warmup_steps)
+    return s.lr * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+def evaluate_loss(model: BakuPolicy, sampler: BatchSampler, batch_size: int) -> float:
+    """Mean masked MSE over every window of `sampler` (the held-out episodes)."""
+    if len(sampler) == 0:
+        return float("nan")
+    model.eval()
+    total, count = 0.0, 0
+    with torch.inference_mode():
+        for start in range(0, len(sampler), batch_size):
+            b = sampler.batch(np.arange(start, min(start + batch_size, len(sampler))))
+            pred = model(b.get("tokens"), b["proprio"], b["task"])
+            n = b["valid"].sum().item()
+            total += masked_mse(pred, b["target"], b["valid"]).item() * n
+            count += n
+    model.train()
+    return total / max(count, 1)
+
+
+def train_policy(
+    data: PolicyData,
+    arch: BakuConfig,
+    settings: TrainSettings,
+    task_embeddings: np.ndarray,
+    encoder: dict[str, Any],
+    out: Path,
+    work: Path,
+    progress: bool = True,
+) -> dict[str, float]:
+    """Train and write `<out>/policy` and `<out>/log.csv`; returns final metrics.
+
+    `work` keeps the resumable state (`last/`, the log so far) apart from the outputs, so a stage
+    that is interrupted (or whose outputs DVC removed before rerunning) resumes from it.
+    """
+    torch.manual_seed(settings.seed)
+    train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, settings.seed)
+    frames = np.concatenate([np.arange(s, s + n) for s, n in zip(data.starts[train_eps], data.lengths[train_eps])])
+    proprio_norm, action_norm = Normalizer.fit(data.proprio[frames]), Normalizer.fit(data.actions[frames])
+    make = lambda eps: BatchSampler(data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings)  # noqa: E731
+    train_set, val_set = make(train_eps), make(val_eps)
+    model = BakuPolicy(arch)
+    optim = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    request = digest_json({"arch": arch.as_dict(), "settings": settings.__dict__, "encoder": encoder})
+    bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings, encoder,
+                          {"request": request, "train_episodes": train_eps.tolist(),
+                           "val_episodes": val_eps.tolist()})  # fmt: skip
+    if (out / "policy").exists():
+        raise FileExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
+    work.mkdir(parents=True, exist_ok=True)
+    step, log = _resume(work, request, model, optim)
+    bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step", disable=not progress)
+    wait = compute = 0.0
+    model.train()
+    try:
+        while step < settings.steps:
+            t0 = time.perf_counter()
+            # every step's batch and dropout depend on (seed, step) only, so a resumed run is exact
+            batch = train_set.sample(settings.batch_size, np.random.default_rng([settings.seed, step]))
+            torch.manual_seed(settings.seed * 1_000_003 + step)
+            t1 = time.perf_counter()
+            for group in optim.param_groups:
+                group["lr"] = learning_rate(step, settings)
+            loss = masked_mse(model(batch.get("tokens"), batch["proprio"], batch["task"]), batch["target"], batch["valid"])
+            if not torch.isfinite(loss):
+                raise NonFiniteLoss(
+                    f"loss became {loss.item()} at step {step}; the last good checkpoint is "
+                    f"{work / 'last'} (lower lr, check the features for NaNs)"
+                )
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            optim.step()
+            wait, compute = wait + t1 - t0, compute + time.perf_counter() - t1
+            step += 1
+            row = {"step": step, "train_loss": loss.item(), "val_loss": ""}
+            if step % settings.eval_every == 0 or step == settings.steps:
+                row["val_loss"] = evaluate_loss(model, val_set, 256)
+                bar.set_postfix(loss=f"{loss.item():.4f}", val=f"{row['val_loss']:.4f}")
+            log.append(row)
+            if step % settings.checkpoint_every == 0:
+                _save_last(work, bundle, optim, step, log)
+            bar.update(1)
+    except NonFiniteLoss:
+        bar.close()
+        raise
+    bar.close()
+    _save_last(work, bundle, optim, step, log)
+    out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out / "policy", bundle)
+    shutil.copyfile(work / "log.csv", out / "log.csv")
+    val = [r["val_loss"] for r in log if r["val_loss"] != ""]
+    return {"steps": step, "train_loss": float(np.mean([r["train_loss"] for r in log[-50:]])),
+            "val_loss": float(val[-1]) if val else float("nan"),
+            "samples_per_second": settings.batch_size * max(1, len(log)) / max(wait + compute, 1e-9),
+            "data_wait_share": wait / max(wait + compute, 1e-9),
+            "train_episodes": len(train_eps), "val_episodes": len(val_eps)}  # fmt: skip
+
+
+def _save_last(out: Path, bundle: PolicyBundle, optim: torch.optim.Optimizer, step: int, log: list) -> None:
+    bundle.meta["step"] = step
+    save_checkpoint(out / "last", bundle)
+    torch.save({"optimizer": optim.state_dict(), "step": step}, out / "last" / "optimizer.pt")
+    with open(out / "log.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss"])
+        writer.writeheader()
+        writer.writerows(log)
+
+
+def _resume(out: Path, request: str, model: BakuPolicy, optim: torch.optim.Optimizer) -> tuple[int, list]:
+    last = out / "last"
+    if not (last / "config.json").is_file():
+        return 0, []
+    meta = json.loads((last / "config.json").read_text())["meta"]
+    if meta.get("request") != request:
+        return 0, []
+    model.load_state_dict(load_checkpoint(last).model.state_dict())
+    state = torch.load(last / "optimizer.pt", weights_only=False)
+    optim.load_state_dict(state["optimizer"])
+    return int(state["step"]), _read_log(out / "log.csv")[: int(state["step"])]
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    with open(path) as f:
+        return [
+            {"step": int(r["step"]), "train_loss": float(r["train_loss"]),
+             "val_loss": float(r["val_loss"]) if r["val_loss"] else ""}
+            for r in csv.DictReader(f)
+        ]  # fmt: skip

@@ -1,0 +1,8 @@
+"""Object-centric models over frozen patch features: Slot Attention, DINOSAUR, VIDEOSAUR.
+
+Roles, each a plain `nn.Module` returning a dict (as in VIDEOSAUR): initializer -> grouper
+(`SlotAttention`) -> decoder (`MLPDecoder` | `SlotMixerDecoder`), with a `predictor` carrying slots
+across frames in VIDEOSAUR. `train.py` fits them on cached backbone features of robot video
+(`data.py`); `metrics.py` scores their masks against ground-truth segmentation (FG-ARI, mBO).
+Shape legend: B batch, T time, N patches, D feature dim, K slots, S slot dim, h, w patch grid.
+"""

@@ -1,0 +1,152 @@
+"""`pretrain.<model_name>` in params.yaml: one frozen dataclass per slot model to pretrain.
+
+The defaults are a small CPU profile: a DINOSAUR-style model over EfficientNet-Lite0 stride-16
+features of our rendered MetaWorld demos, with BO-QSA's learned queries and straight-through trick
+(the recipe that made masks split within a few thousand CPU steps). `PAPER` holds the paper's
+settings (DINOv2 ViT-B/14 at 224 px; 10 slots of 128, 3 iterations; predictor 1 layer, hidden 512,
+4 heads; SlotMixer allocator 2 layers; AdamW 1e-4, linear schedule, 2,500 warmup steps, batch 128,
+100k steps) for machines with GPUs and hub access.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+MODELS = ("dinosaur", "videosaur")
+BACKBONES = ("efficientnet_lite0", "dinov2_vitb14")
+
+
+@dataclasses.dataclass(frozen=True)
+class SourceConfig:
+    """One robot-video source of the training mixture."""
+
+    path: str
+    """A demo store folder (format 'demos') or a LeRobot dataset root (format 'lerobot')."""
+    format: Literal["demos", "lerobot"] = "demos"
+    """How to read it."""
+    weight: float = 1.0
+    """Mixture weight: clips are drawn from sources in proportion to these (not to their sizes)."""
+    camera: str | None = None
+    """Camera (demo store) or image feature key (LeRobot); the first one when None."""
+
+    def __post_init__(self) -> None:
+        if self.weight <= 0:
+            raise ValueError(f"source {self.path!r}: weight must be positive, got {self.weight}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig:
+    """Pretraining of one slot model on cached frozen-backbone features of robot video."""
+
+    model: Literal["dinosaur", "videosaur"] = "dinosaur"
+    """dinosaur: per-frame slots + MLP decoder; videosaur: predictor across frames + SlotMixer."""
+    backbone: Literal["efficientnet_lite0", "dinov2_vitb14"] = "efficientnet_lite0"
+    """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14)."""
+    feature_stride: Literal[8, 14, 16] = 16
+    """Lite0: 16 (112-d map) or 8 (40-d map); DINOv2: 14 (its patch size)."""
+    image_size: int = 224
+    """Square network input after resize and centre crop (paper: 224)."""
+    sources: tuple[SourceConfig, ...] = ()
+    """Training mixture; empty means the demo store given on the command line (--demos)."""
+    holdout_fraction: float = 0.2
+    """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
+    eval_frames: int = 96
+    """Held-out frames (with segmentation) scored for FG-ARI and mBO."""
+    target_norm: Literal["none", "channel"] = "channel"
+    """Standardise each feature channel with the cache's mean and std before grouping/reconstruction."""
+    n_slots: int = 8
+    """K (paper: 10)."""
+    slot_dim: int = 128
+    """S (paper: 128)."""
+    iters: int = 3
+    """Slot-attention iterations per frame (paper: 3)."""
+    init: Literal["learned", "random"] = "learned"
+    """learned: one query per slot (BO-QSA); random: a Gaussian draw (Locatello et al.)."""
+    straight_through: bool = True
+    """BO-QSA: detach before the last iteration and add init - init.detach()."""
+    feature_dim: int = 128
+    """Width the input MLP projects backbone features to before grouping."""
+    decoder_hidden: int = 256
+    """MLP decoder hidden width (paper: 768, 3 layers) / SlotMixer width (paper: 512)."""
+    decoder_layers: int = 3
+    """Hidden layers of the MLP decoder (paper: 3)."""
+    predictor_layers: int = 1
+    """VIDEOSAUR transformer predictor blocks (paper: 1)."""
+    predictor_hidden: int = 512
+    """Predictor feed-forward width (paper: 512)."""
+    predictor_heads: int = 4
+    """Predictor attention heads (paper: 4)."""
+    allocator_layers: int = 2
+    """SlotMixer allocator blocks (paper: 2, hidden 512, 4 heads)."""
+    clip_len: int = 3
+    """Consecutive frames per VIDEOSAUR training clip (DINOSAUR uses single frames)."""
+    frame_step: int = 2
+    """Steps between the frames of a clip (demos are at the control rate)."""
+    sim_temperature: float = 0.075
+    """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
+    featrec_weight: float = 0.1
+    """Weight of VIDEOSAUR's feature reconstruction loss next to the temporal similarity loss."""
+    batch_size: int = 32
+    """Samples (frames or clips) per step (paper: 128)."""
+    lr: float = 4e-4
+    """Peak AdamW learning rate (paper: 1e-4)."""
+    weight_decay: float = 0.0
+    """AdamW weight decay (paper: 0)."""
+    warmup_steps: int = 100
+    """Linear warm-up steps (paper: 2,500)."""
+    steps: int = 3000
+    """Optimiser steps; the rate decays linearly to 0 after warm-up (paper: 100k)."""
+    grad_clip: float = 0.0
+    """Global gradient-norm clip; 0 disables (paper: none)."""
+    seed: int = 0
+    """Seed of initialisation, splits and batches."""
+    threads: int = 1
+    """torch CPU threads for training (the machine is shared); 0 uses every core."""
+    log_every: int = 25
+    """Steps between loss-curve rows."""
+    cache_batch: int = 32
+    """Frames per backbone forward pass when building the feature cache."""
+
+    def __post_init__(self) -> None:
+        positive = ("image_size", "eval_frames", "n_slots", "slot_dim", "iters", "feature_dim",
+                    "decoder_hidden", "decoder_layers", "predictor_layers", "predictor_hidden",
+                    "predictor_heads", "allocator_layers", "clip_len", "frame_step", "batch_size",
+                    "steps", "log_every", "cache_batch")  # fmt: skip
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.threads < 0:
+            raise ValueError(f"threads must be >= 0 (0: every core), got {self.threads}")
+        if not 0.0 < self.holdout_fraction < 1.0:
+            raise ValueError(f"holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
+        if self.lr <= 0 or self.sim_temperature <= 0:
+            raise ValueError(f"lr and sim_temperature must be positive, got {self.lr}, {self.sim_temperature}")
+        if self.weight_decay < 0 or self.grad_clip < 0 or self.featrec_weight < 0 or self.warmup_steps < 0:
+            raise ValueError("weight_decay, grad_clip, featrec_weight and warmup_steps must be >= 0")
+        if self.warmup_steps >= self.steps:
+            raise ValueError(f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})")
+        strides = {"efficientnet_lite0": (8, 16), "dinov2_vitb14": (14,)}[self.backbone]
+        if self.feature_stride not in strides:
+            raise ValueError(f"backbone {self.backbone} has feature_stride in {list(strides)}, "
+                             f"got {self.feature_stride}")  # fmt: skip
+        if self.model == "videosaur" and self.clip_len < 2:
+            raise ValueError(f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}")
+        if self.slot_dim % self.predictor_heads:
+            raise ValueError(f"slot_dim ({self.slot_dim}) must divide by predictor_heads ({self.predictor_heads})")
+
+    @property
+    def frames_per_sample(self) -> int:
+        """Frames each training sample spans: 1 for DINOSAUR, clip_len for VIDEOSAUR."""
+        return self.clip_len if self.model == "videosaur" else 1
+
+
+PAPER = PretrainConfig(
+    model="videosaur", backbone="dinov2_vitb14", feature_stride=14, image_size=224,
+    n_slots=10, slot_dim=128, iters=3, init="random", straight_through=False,
+    feature_dim=128, decoder_hidden=512, decoder_layers=3,
+    predictor_layers=1, predictor_hidden=512, predictor_heads=4, allocator_layers=2,
+    batch_size=128, lr=1e-4, weight_decay=0.0, warmup_steps=2500, steps=100_000, threads=0,
+)  # fmt: skip
+"""The paper's VIDEOSAUR* settings (Tables of model and training details); DINOSAUR* is the same
+with model='dinosaur' and decoder_hidden=768."""

@@ -1,0 +1,281 @@
+"""Robot-video sources, the frozen backbone, its feature cache, and the clip sampler.
+
+Sources: any demo store (`DemoSource`, with ground-truth segmentation when rendered with it) and
+LeRobot-format datasets (`LeRobotSource`), mixed with per-source weights. The frozen backbone
+runs once over every frame into a float16 cache (`FeatureCache`), keyed by what made it (source
+fingerprints, backbone, preprocessing), so training steps never pay for the backbone.
+Shape legend: T frames, E episodes, H, W frame size, S network input size, N = h * w patches,
+D feature dim, L clip length.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from pipeline.encoders.preprocess import Preprocess
+
+
+class VideoSource(Protocol):
+    """Frames of robot video, episode by episode."""
+
+    name: str
+    starts: np.ndarray  # (E,) first frame of each episode
+    lengths: np.ndarray  # (E,)
+    fingerprint: str
+
+    def frames(self, index: slice) -> np.ndarray:
+        """(n, H, W, 3) uint8 frames of the time axis slice."""
+        ...
+
+    def seg(self, index: slice) -> np.ndarray | None:
+        """(n, H, W) uint8 entity ids (0 background, 1 table, 2 robot, 3.. objects), or None."""
+        ...
+
+
+class DemoSource:
+    """One camera of a demo store."""
+
+    def __init__(self, path: str | Path, camera: str | None = None) -> None:
+        from pipeline.demos.reader import DemoStore
+
+        self.store = DemoStore(path)
+        self.camera = camera or self.store.cameras[0]
+        if self.camera not in self.store.cameras:
+            raise KeyError(f"{path} has no camera {self.camera!r}; it has {list(self.store.cameras)}")
+        self.name = f"{Path(path).name}/{self.camera}"
+        self.starts = self.store.episodes["start"].astype(np.int64)
+        self.lengths = self.store.episodes["length"].astype(np.int64)
+        self.fingerprint = f"{self.store.fingerprint}/{self.camera}"
+        self.has_seg = f"seg/{self.camera}" in self.store.array_names()
+
+    def frames(self, index: slice) -> np.ndarray:
+        return np.asarray(self.store.array(f"frames/{self.camera}")[index])
+
+    def seg(self, index: slice) -> np.ndarray | None:
+        return np.asarray(self.store.array(f"seg/{self.camera}")[index]) if self.has_seg else None
+
+
+class LeRobotSource:
+    """One image key of a local LeRobot-format dataset (v3), read through `LeRobotDataset`."""
+
+    def __init__(self, root: str | Path, key: str | None = None) -> None:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        root = Path(root)
+        self.dataset = LeRobotDataset(root.name, root=root, return_uint8=True)
+        keys = [k for k, f in self.dataset.features.items() if f.get("dtype") in ("image", "video")]
+        self.key = key or (keys[0] if keys else "")
+        if self.key not in keys:
+            raise KeyError(f"{root} has no image feature {self.key!r}; it has {keys}")
+        episode = np.asarray(self.dataset.hf_dataset["episode_index"])
+        change = np.flatnonzero(np.diff(episode)) + 1
+        self.starts = np.concatenate([[0], change]).astype(np.int64)
+        self.lengths = np.diff(np.concatenate([self.starts, [len(episode)]])).astype(np.int64)
+        info = (root / "meta" / "info.json").read_bytes()
+        self.fingerprint = hashlib.sha256(info + self.key.encode()).hexdigest()[:16]
+        self.name = f"{root.name}/{self.key}"
+
+    def frames(self, index: slice) -> np.ndarray:
+        items = [self.dataset[i][self.key] for i in range(*index.indices(int(self.lengths.sum())))]
+        return np.stack([_hwc_uint8(x) for x in items])
+
+    def seg(self, index: slice) -> np.ndarray | None:
+        return None
+
+
+def _hwc_uint8(x: Any) -> np.ndarray:
+    x = torch.as_tensor(x)
+    if x.dtype != torch.uint8:
+        x = (x.float().clamp(0, 1) * 255).round().to(torch.uint8)
+    return x.permute(1, 2, 0).numpy() if x.shape[0] == 3 else x.numpy()
+
+
+def open_source(path: str | Path, fmt: str = "demos", camera: str | None = None) -> VideoSource:
+    """A `DemoSource` ('demos') or `LeRobotSource` ('lerobot')."""
+    if fmt == "demos":
+        return DemoSource(path, camera)
+    if fmt == "lerobot":
+        return LeRobotSource(path, camera)
+    raise ValueError(f"unknown source format {fmt!r}; known: demos, lerobot")
+
+
+@dataclass
+class FeatureBackbone:
+    """A frozen backbone read as a patch grid: uint8 (B, H, W, 3) -> (B, N, D) float32."""
+
+    name: str
+    stride: int
+    network: nn.Module
+    preprocess: Preprocess
+    grid: tuple[int, int]
+    dim: int
+    weights_sha256: str
+
+    @torch.inference_mode()
+    def __call__(self, frames: np.ndarray) -> torch.Tensor:
+        return self.network(self.preprocess(frames)).float()
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready: what made the features (stored with caches and checkpoints)."""
+        return {"name": self.name, "stride": self.stride, "grid": list(self.grid), "dim": self.dim,
+                "weights_sha256": self.weights_sha256, "preprocess": self.preprocess.describe()}  # fmt: skip
+
+
+def build_backbone(
+    name: str, stride: int, image_size: int, weights: str | None = None, random_init: bool = False
+) -> FeatureBackbone:
+    """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 patches (768-d)."""
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.encoders.torch_encoder import freeze
+
+    options = EncoderOptions(weights=weights, random_init=random_init)
+    if name == "efficientnet_lite0":
+        from pipeline.encoders.families.efficientnet_lite0 import StrideMap, lite0_backbone, lite0_preprocess
+
+        stages = {16: 5, 8: 3}
+        if stride not in stages:
+            raise ValueError(f"Lite0 feature stride must be 8 or 16, got {stride}")
+        model, sha = lite0_backbone(options)
+        network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
+        preprocess = lite0_preprocess(image_size)
+    elif name == "dinov2_vitb14":
+        from pipeline.encoders.families.dinov2 import PREPROCESS, SIZE, Tokens, dinov2_vitb14
+
+        if stride != 14 or image_size != SIZE:
+            raise ValueError(f"DINOv2 runs at stride 14 and {SIZE} px, got {stride} and {image_size}")
+        vit, sha = dinov2_vitb14(options)
+        network, dim, preprocess = Tokens(vit, cls=False), 768, PREPROCESS
+    else:
+        raise ValueError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
+    side = math.ceil(preprocess.crop / stride)
+    return FeatureBackbone(name, stride, freeze(network), preprocess, (side, side), dim, sha)
+
+
+def seg_to_input(seg: np.ndarray, preprocess: Preprocess) -> torch.Tensor:
+    """(B, H, W) ids -> (B, S, S) ids, resized (nearest) and centre-cropped exactly as the frames."""
+    x = torch.from_numpy(np.ascontiguousarray(seg)).long()[:, None].float()
+    h, w = x.shape[-2:]
+    scale = preprocess.resize / min(h, w)
+    size = (round(h * scale), round(w * scale))
+    if size != (h, w):
+        x = F.interpolate(x, size=size, mode="nearest-exact")
+    top, left = (size[0] - preprocess.crop) // 2, (size[1] - preprocess.crop) // 2
+    return x[:, 0, top : top + preprocess.crop, left : left + preprocess.crop].long()
+
+
+def entity_fractions(seg_input: torch.Tensor, ids: list[int], grid: tuple[int, int]) -> torch.Tensor:
+    """(B, S, S) ids -> (B, len(ids), h, w): the fraction of each patch covered by each entity."""
+    onehot = torch.stack([(seg_input == i).float() for i in ids], 1)
+    return F.adaptive_avg_pool2d(onehot, grid)
+
+
+def upsample_masks(masks: torch.Tensor, grid: tuple[int, int], size: int) -> torch.Tensor:
+    """(B, K, N) patch masks -> (B, K, S, S), bilinear (as DINOSAUR evaluates)."""
+    b, k, _ = masks.shape
+    return F.interpolate(masks.reshape(b, k, *grid), size=(size, size), mode="bilinear", align_corners=False)
+
+
+class FeatureCache:
+    """Backbone features of every frame of a list of sources, float16 (T, N, D), built once.
+
+    Stored as `<folder>/<key>.npy` + `<key>.json`, the key a hash of the sources' fingerprints and
+    the backbone's description; an existing cache with the same key is reused.
+    """
+
+    def __init__(self, features: np.ndarray, offsets: list[int], meta: dict[str, Any]) -> None:
+        self.features, self.offsets, self.meta = features, offsets, meta
+
+    @staticmethod
+    def key(sources: list[VideoSource], backbone: FeatureBackbone) -> str:
+        blob = json.dumps({"sources": [s.fingerprint for s in sources], "backbone": backbone.describe()},
+                          sort_keys=True)  # fmt: skip
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    @classmethod
+    def build(
+        cls, sources: list[VideoSource], backbone: FeatureBackbone, folder: Path, batch: int = 32,
+        progress: bool = True,
+    ) -> FeatureCache:  # fmt: skip
+        """Load the cache for (sources, backbone) from `folder`, computing it if missing."""
+        key = cls.key(sources, backbone)
+        npy, meta_path = folder / f"{key}.npy", folder / f"{key}.json"
+        if npy.is_file() and meta_path.is_file():
+            meta = json.loads(meta_path.read_text())
+            return cls(np.load(npy, mmap_mode="r"), meta["offsets"], meta)
+        from tqdm.auto import tqdm
+
+        folder.mkdir(parents=True, exist_ok=True)
+        total = sum(int(s.lengths.sum()) for s in sources)
+        out = np.lib.format.open_memmap(str(npy) + ".part", "w+", np.float16,
+                                        (total, backbone.grid[0] * backbone.grid[1], backbone.dim))  # fmt: skip
+        offsets, at = [], 0
+        bar = tqdm(total=total, unit="frame", desc=f"cache {backbone.name}", disable=not progress)
+        for source in sources:
+            offsets.append(at)
+            n = int(source.lengths.sum())
+            for start in range(0, n, batch):
+                part = slice(start, min(start + batch, n))
+                out[at + part.start : at + part.stop] = backbone(source.frames(part)).numpy()
+                bar.update(part.stop - part.start)
+            at += n
+        bar.close()
+        out.flush()
+        del out
+        Path(str(npy) + ".part").rename(npy)
+        meta = {"offsets": offsets, "sources": [s.fingerprint for s in sources], "backbone": backbone.describe()}
+        meta_path.write_text(json.dumps(meta, indent=2))
+        return cls(np.load(npy, mmap_mode="r"), offsets, meta)
+
+    def channel_stats(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-channel mean and std over the given frames (training frames only)."""
+        x = torch.from_numpy(np.asarray(self.features[np.sort(rows)], dtype=np.float32)).flatten(0, 1)
+        return x.mean(0), x.std(0).clamp_min(1e-4)
+
+
+def split_episodes(n_episodes: int, holdout: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train, held-out) episode positions; at least one of each when there are two or more."""
+    order = np.random.default_rng(seed).permutation(n_episodes)
+    n_out = min(max(1, round(holdout * n_episodes)), n_episodes - 1) if n_episodes > 1 else 0
+    return np.sort(order[n_out:]), np.sort(order[:n_out])
+
+
+class ClipSampler:
+    """Random clips of L frames `step` apart, sources drawn by mixture weight, then uniformly
+    among their clip starts: yields float32 (B, L, N, D) tensors from the cache."""
+
+    def __init__(
+        self, cache: FeatureCache, sources: list[VideoSource], episodes: list[np.ndarray],
+        weights: list[float], clip_len: int, step: int, seed: int,
+    ) -> None:  # fmt: skip
+        self.cache, self.clip_len, self.step = cache, clip_len, step
+        span = (clip_len - 1) * step
+        self.starts: list[np.ndarray] = []
+        for source, picks, offset in zip(sources, episodes, cache.offsets):
+            per = [offset + source.starts[e] + np.arange(max(0, source.lengths[e] - span)) for e in picks]
+            self.starts.append(np.concatenate(per) if per else np.zeros(0, np.int64))
+        w = np.array([wt if len(s) else 0.0 for wt, s in zip(weights, self.starts)], dtype=np.float64)
+        if w.sum() == 0:
+            raise ValueError(f"no episode is long enough for clips of {clip_len} frames {step} apart")
+        self.weights = w / w.sum()
+        self.rng = np.random.default_rng(seed)
+
+    def rows(self, batch: int) -> np.ndarray:
+        """(B, L) frame rows of the cache."""
+        which = self.rng.choice(len(self.starts), size=batch, p=self.weights)
+        first = np.array([self.starts[s][self.rng.integers(len(self.starts[s]))] for s in which])
+        return first[:, None] + self.step * np.arange(self.clip_len)[None]
+
+    def sample(self, batch: int) -> torch.Tensor:
+        rows = self.rows(batch)
+        x = np.asarray(self.cache.features[rows.reshape(-1)], dtype=np.float32)
+        return torch.from_numpy(x).reshape(batch, self.clip_len, *x.shape[1:])

@@ -1,0 +1,109 @@
+"""DINOSAUR (Seitzer et al. 2023): slot attention over frozen patch features, an MLP decoder that
+reconstructs the features from each slot broadcast over positions, mixed by per-slot alpha masks.
+
+`Dinosaur.forward(features)` -> {"slots", "masks" (grouping attention), "decoder_masks",
+"reconstruction"}; `loss(batch)` -> (loss, logs), the feature reconstruction MSE.
+Shape legend: B batch, N patches, D backbone feature dim, K slots, S slot dim.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
+
+
+class MLPDecoder(nn.Module):
+    """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded at each position."""
+
+    def __init__(self, slot_dim: int, out_dim: int, hidden: tuple[int, ...], n_patches: int) -> None:
+        super().__init__()
+        self.out_dim = out_dim
+        self.mlp = MLP(slot_dim, out_dim + 1, hidden)
+        self.pos_emb = nn.Parameter(torch.randn(1, 1, n_patches, slot_dim) * slot_dim**-0.5)
+
+    def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
+        x = slots[:, :, None, :] + self.pos_emb  # (B, K, N, S)
+        recons, alpha = self.mlp(x).split((self.out_dim, 1), dim=-1)
+        masks = alpha.squeeze(-1).softmax(dim=1)  # (B, K, N), sums to one over slots
+        recon = torch.einsum("bkn,bknd->bnd", masks, recons)
+        return {"reconstruction": recon, "masks": masks}
+
+
+class InputMLP(nn.Module):
+    """VIDEOSAUR's feature `output_transform`: LayerNorm, Linear, ReLU, Linear: (.., D) -> (.., F)."""
+
+    def __init__(self, inp: int, out: int, hidden: int) -> None:
+        super().__init__()
+        self.mlp = MLP(inp, out, (hidden,), layer_norm=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x)
+
+
+class Dinosaur(nn.Module):
+    """Initializer -> input MLP -> slot attention -> MLP decoder, over (B, N, D) features.
+
+    Args:
+        feat_dim: D of the backbone features (the reconstruction target).
+        n_patches: N.
+        n_slots, slot_dim, iters, init, straight_through: the grouper (see `SlotAttention`).
+        proj_dim: width the input MLP maps features to before grouping.
+        decoder_hidden, decoder_layers: the MLP decoder.
+        proj_hidden, mlp_hidden: hidden widths of the input MLP and of the slot MLP (defaults when None).
+    """
+
+    def __init__(
+        self,
+        feat_dim: int,
+        n_patches: int,
+        n_slots: int = 8,
+        slot_dim: int = 128,
+        iters: int = 3,
+        init: str = "learned",
+        straight_through: bool = True,
+        proj_dim: int = 128,
+        decoder_hidden: int = 256,
+        decoder_layers: int = 3,
+        proj_hidden: int | None = None,
+        mlp_hidden: int | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
+        self.initializer = build_initializer(init, n_slots, slot_dim)
+        self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
+        self.grouper = SlotAttention(proj_dim, slot_dim, hidden_dim=mlp_hidden, iters=iters,
+                                     straight_through=straight_through)  # fmt: skip
+        self.decoder = MLPDecoder(slot_dim, feat_dim, (decoder_hidden,) * decoder_layers, n_patches)
+        self.register_buffer("feature_mean", torch.zeros(feat_dim))
+        self.register_buffer("feature_std", torch.ones(feat_dim))
+
+    def normalize(self, features: torch.Tensor) -> torch.Tensor:
+        """Raw backbone features -> the standardised ones the model groups and reconstructs."""
+        return (features - self.feature_mean) / self.feature_std
+
+    def group(
+        self, features: torch.Tensor, init: torch.Tensor | None = None, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
+        """(B, N, D) raw features -> {"slots": (B, K, S), "masks": (B, K, N)}; `init` overrides the
+        initializer."""
+        if init is None:
+            init = self.initializer(len(features), generator)
+        return self.grouper(init, self.project(self.normalize(features)))
+
+    def forward(self, features: torch.Tensor, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """(B, N, D) raw -> slots, grouping masks, decoder masks (B, K, N), reconstruction and its
+        target (the normalised features, (B, N, D))."""
+        out = self.group(features, generator=generator)
+        dec = self.decoder(out["slots"])
+        return {**out, "decoder_masks": dec["masks"], "reconstruction": dec["reconstruction"],
+                "target": self.normalize(features)}  # fmt: skip
+
+    def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        """(B, 1, N, D) or (B, N, D) features -> feature reconstruction MSE."""
+        features = batch[:, 0] if batch.ndim == 4 else batch
+        out = self(features)
+        mse = (out["reconstruction"] - out["target"]).pow(2).mean()
+        peak = float(out["decoder_masks"].detach().max(dim=1).values.mean())
+        return mse, {"loss": mse.item(), "mse": mse.item(), "mask_max": peak}

@@ -1,0 +1,158 @@
+"""The pretrain job: cache backbone features of robot video, fit a slot model, score its masks.
+
+Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `checkpoint.py`),
+`loss.csv` / `loss.json` (the curve, for `dvc plots`), `masks.png` (gallery), and the returned
+metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and grouping masks,
+next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots.
+Shape legend: F eval frames, L clip length, N patches, D dim, K slots, S input size.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pipeline.slots.checkpoint import build_model, save_checkpoint
+from pipeline.slots.config import PretrainConfig
+from pipeline.slots.data import (
+    ClipSampler,
+    FeatureCache,
+    VideoSource,
+    build_backbone,
+    entity_fractions,
+    open_source,
+    seg_to_input,
+    split_episodes,
+    upsample_masks,
+)
+from pipeline.slots.metrics import hard_labels, random_masks, segmentation_scores
+from pipeline.slots.train import train
+
+GALLERY_ROWS = 6
+
+
+def open_sources(cfg: PretrainConfig, demos: Path | None) -> tuple[list[VideoSource], list[float]]:
+    """The configured mixture, or the one demo store `demos` when `cfg.sources` is empty."""
+    if not cfg.sources:
+        if demos is None:
+            raise ValueError("pretrain has no sources: list them under `sources:` or pass --demos")
+        return [open_source(demos, "demos")], [1.0]
+    return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [s.weight for s in cfg.sources]
+
+
+def eval_rows(sources: list[VideoSource], held: list[np.ndarray], cache: FeatureCache, n: int) -> list[tuple[int, int, int]]:
+    """(source, local frame, cache row) of up to `n` held-out frames with segmentation, spread evenly."""
+    rows = []
+    for s, (source, episodes) in enumerate(zip(sources, held)):
+        if getattr(source, "has_seg", False):
+            for e in episodes:
+                local = source.starts[e] + np.arange(source.lengths[e])
+                rows += [(s, int(t), int(cache.offsets[s] + t)) for t in local]
+    if not rows:
+        return []
+    pick = np.linspace(0, len(rows) - 1, min(n, len(rows))).round().astype(int)
+    return [rows[i] for i in pick]
+
+
+def _learned_masks(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache,
+                   rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Decoder and grouping masks (F, K, N) of each eval row; VIDEOSAUR sees the clip ending there."""
+    if cfg.model == "dinosaur":
+        x = torch.from_numpy(np.asarray(cache.features[rows], dtype=np.float32))
+        out = model(x, generator=torch.Generator().manual_seed(0))
+        return out["decoder_masks"], out["masks"]
+    back = (cfg.clip_len - 1) * cfg.frame_step
+    clips = np.maximum(rows[:, None] - back + cfg.frame_step * np.arange(cfg.clip_len)[None], 0)
+    x = torch.from_numpy(np.asarray(cache.features[clips.reshape(-1)], dtype=np.float32))
+    out = model(x.reshape(len(rows), cfg.clip_len, *x.shape[1:]), generator=torch.Generator().manual_seed(0))
+    return out["decoder_masks"][:, -1], out["masks"][:, -1]
+
+
+@torch.inference_mode()
+def evaluate(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, backbone: Any,
+             sources: list[VideoSource], picks: list[tuple[int, int, int]], gallery: Path | None) -> dict[str, Any]:  # fmt: skip
+    """Scores of learned / random / k-means / oracle masks on the picked frames (+ the gallery)."""
+    from pipeline.encoders.families.slots import kmeans
+
+    if not picks:
+        return {"note": "no held-out frames with segmentation: segmentation scores skipped"}
+    rows = np.array([p[2] for p in picks])
+    seg = np.concatenate([sources[s].seg(slice(t, t + 1)) for s, t, _ in picks])
+    truth = seg_to_input(seg, backbone.preprocess)
+    size, grid, k = backbone.preprocess.crop, backbone.grid, cfg.n_slots
+    decoder, grouping = _learned_masks(model, cfg, cache, rows)
+    feats = torch.from_numpy(np.asarray(cache.features[rows], dtype=np.float32))
+    assign = kmeans(torch.nn.functional.normalize(feats, dim=-1), k)
+    oracle_ids = [0, *sorted(int(i) for i in np.unique(seg) if i != 0)]
+    masks = {
+        "learned": decoder,
+        "learned_grouping": grouping,
+        "random": random_masks(len(rows), k, grid, cfg.seed),
+        "kmeans": torch.nn.functional.one_hot(assign, k).permute(0, 2, 1).float(),
+        "oracle": entity_fractions(truth, oracle_ids, grid).flatten(2),
+    }
+    labels = {name: hard_labels(upsample_masks(m, grid, size)) for name, m in masks.items()}
+    scores = {name: segmentation_scores(lab, truth.numpy()) for name, lab in labels.items()}
+    scores["eval_frames"] = len(rows)
+    if gallery is not None:
+        shown = np.linspace(0, len(rows) - 1, min(GALLERY_ROWS, len(rows))).round().astype(int)
+        frames = np.concatenate([sources[picks[i][0]].frames(slice(picks[i][1], picks[i][1] + 1)) for i in shown])
+        from pipeline.slots.gallery import save_mask_gallery
+
+        soft = upsample_masks(decoder[shown], grid, size).numpy()
+        save_mask_gallery(input_view(frames, backbone.preprocess), truth[shown].numpy(),
+                          {n: labels[n][shown] for n in ("learned", "kmeans", "oracle")}, soft, gallery)  # fmt: skip
+    return scores
+
+
+def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
+    """(B, H, W, 3) uint8 -> the (B, S, S, 3) uint8 crop the network sees."""
+    x = preprocess(frames)
+    mean, std = torch.tensor(preprocess.mean).view(1, 3, 1, 1), torch.tensor(preprocess.std).view(1, 3, 1, 1)
+    return ((x * std + mean).clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).numpy()
+
+
+def write_curve(curve: list[dict[str, float]], out: Path) -> None:
+    """`loss.csv` and `loss.json` (a list of rows) for `dvc plots`."""
+    keys = list(dict.fromkeys(k for row in curve for k in row))
+    with open(out / "loss.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(curve)
+    (out / "loss.json").write_text(json.dumps(curve, indent=1) + "\n")
+
+
+def pretrain(cfg: PretrainConfig, out: Path, demos: Path | None = None, cache_dir: Path | None = None,
+             progress: bool = True) -> dict[str, Any]:  # fmt: skip
+    """Run the whole job into the folder `out`; returns the metrics."""
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    sources, weights = open_sources(cfg, demos)
+    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
+    cache = FeatureCache.build(sources, backbone, cache_dir or out.parent / ".feature-cache", cfg.cache_batch, progress)
+    splits = [split_episodes(len(s.starts), cfg.holdout_fraction, cfg.seed) for s in sources]
+    train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1])
+    if cfg.target_norm == "channel":
+        train_rows = np.concatenate([off + s.starts[e] + np.arange(s.lengths[e]) for s, eps, off
+                                     in zip(sources, train_eps, cache.offsets) for e in eps])  # fmt: skip
+        sub = np.random.default_rng(cfg.seed).choice(train_rows, min(len(train_rows), 2000), replace=False)
+        model.feature_mean, model.feature_std = cache.channel_stats(sub)
+    step = cfg.frame_step if cfg.model == "videosaur" else 1
+    sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
+    curve, steps_per_second = train(model, sampler.sample, cfg, progress)
+    out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(model, cfg, backbone.describe(), out)
+    write_curve(curve, out)
+    picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
+    scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
+    last = curve[-1]
+    return {"model": cfg.model, "steps": cfg.steps, "steps_per_second": round(steps_per_second, 3),
+            "final_loss": last["loss"], "final_mask_max": last["mask_max"], "cache_frames": len(cache.features),
+            "sources": [s.name for s in sources], **scores}  # fmt: skip

@@ -1,0 +1,139 @@
+"""Slot Attention (Locatello et al. 2020) and its slot initialisers.
+
+Softmax over slots (slots compete for each input), attention renormalised over inputs into a
+weighted mean, a GRU update and a residual MLP, repeated `iters` times. Initialisers: `RandomInit`
+(learned mean and log-std, a fresh Gaussian draw per call, as in the paper) and `LearnedInit`
+(one learned query per slot, as in BO-QSA, Jia et al. 2023). With `straight_through`, the slots are
+detached before the last iteration and `init - init.detach()` is added (BO-QSA's trick): the
+last iteration's gradient reaches the initial queries directly, which breaks slot symmetry early.
+Parameter names follow VIDEOSAUR's, so released checkpoints map onto these modules key by key.
+Shape legend: B batch, N inputs, D input dim, K slots, S slot dim.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class MLP(nn.Module):
+    """`layers`: [LayerNorm] Linear ReLU ... Linear; optionally residual (input added back)."""
+
+    def __init__(
+        self, inp: int, out: int, hidden: tuple[int, ...], layer_norm: bool = False, residual: bool = False
+    ) -> None:
+        super().__init__()
+        if residual and inp != out:
+            raise ValueError(f"a residual MLP needs inp == out, got {inp} and {out}")
+        layers: list[nn.Module] = [nn.LayerNorm(inp)] if layer_norm else []
+        dims = (inp, *hidden)
+        for a, b in zip(dims[:-1], dims[1:]):
+            layers += [nn.Linear(a, b), nn.ReLU()]
+        layers.append(nn.Linear(dims[-1], out))
+        self.layers = nn.Sequential(*layers)
+        self.residual = residual
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.layers(x)
+        return x + y if self.residual else y
+
+
+class RandomInit(nn.Module):
+    """K slots drawn from one learned diagonal Gaussian: (B,) -> (B, K, S)."""
+
+    def __init__(self, n_slots: int, dim: int) -> None:
+        super().__init__()
+        self.n_slots, self.dim = n_slots, dim
+        self.mean = nn.Parameter(torch.zeros(1, 1, dim))
+        self.log_std = nn.Parameter(torch.full((1, 1, dim), dim**-0.5).log())
+
+    def forward(self, batch_size: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        noise = torch.randn(batch_size, self.n_slots, self.dim, generator=generator)
+        return self.mean + noise.to(self.mean) * self.log_std.exp()
+
+
+class LearnedInit(nn.Module):
+    """One learned query per slot (BO-QSA): (B,) -> (B, K, S), the same for every sample."""
+
+    def __init__(self, n_slots: int, dim: int) -> None:
+        super().__init__()
+        self.n_slots, self.dim = n_slots, dim
+        self.slots = nn.Parameter(torch.randn(1, n_slots, dim) * dim**-0.5)
+
+    def forward(self, batch_size: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        return self.slots.expand(batch_size, -1, -1)
+
+
+def build_initializer(kind: str, n_slots: int, dim: int) -> nn.Module:
+    """'random' (Gaussian, Locatello et al.) or 'learned' (per-slot queries, BO-QSA)."""
+    if kind == "random":
+        return RandomInit(n_slots, dim)
+    if kind == "learned":
+        return LearnedInit(n_slots, dim)
+    raise ValueError(f"unknown slot init {kind!r}; known: learned, random")
+
+
+class SlotAttention(nn.Module):
+    """Iterative attention with competition among slots.
+
+    Args:
+        inp_dim: D, the input feature dim.
+        slot_dim: S.
+        kvq_dim: dim of keys, queries and values (S when None).
+        hidden_dim: hidden width of the residual MLP (4 S when None).
+        iters: iterations per call.
+        eps: added to the attention before renormalising over inputs.
+        straight_through: BO-QSA's gradient path from the last iteration to the initial slots.
+    """
+
+    def __init__(
+        self,
+        inp_dim: int,
+        slot_dim: int,
+        kvq_dim: int | None = None,
+        hidden_dim: int | None = None,
+        iters: int = 3,
+        eps: float = 1e-8,
+        straight_through: bool = False,
+    ) -> None:
+        super().__init__()
+        if iters < 1:
+            raise ValueError(f"iters must be >= 1, got {iters}")
+        kvq_dim = kvq_dim or slot_dim
+        self.to_q = nn.Linear(slot_dim, kvq_dim, bias=False)
+        self.to_k = nn.Linear(inp_dim, kvq_dim, bias=False)
+        self.to_v = nn.Linear(inp_dim, kvq_dim, bias=False)
+        self.gru = nn.GRUCell(kvq_dim, slot_dim)
+        self.mlp = MLP(slot_dim, slot_dim, (hidden_dim or 4 * slot_dim,), layer_norm=True, residual=True)
+        self.norm_features = nn.LayerNorm(inp_dim)
+        self.norm_slots = nn.LayerNorm(slot_dim)
+        self.iters, self.eps, self.straight_through = iters, eps, straight_through
+        self.scale = kvq_dim**-0.5
+
+    def step(
+        self, slots: torch.Tensor, keys: torch.Tensor, values: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One iteration: (B, K, S), (B, N, C) x2 -> new slots (B, K, S), attention (B, K, N)."""
+        queries = self.to_q(self.norm_slots(slots))
+        logits = torch.einsum("bkc,bnc->bkn", queries, keys) * self.scale
+        attn = logits.softmax(dim=1)  # competition: each input distributes itself over slots
+        weights = attn + self.eps
+        weights = weights / weights.sum(dim=-1, keepdim=True)  # weighted mean over inputs
+        updates = torch.einsum("bkn,bnc->bkc", weights, values)
+        b, k, s = slots.shape
+        slots = self.gru(updates.reshape(b * k, -1), slots.reshape(b * k, s)).reshape(b, k, s)
+        return self.mlp(slots), attn
+
+    def forward(
+        self, init: torch.Tensor, features: torch.Tensor, iters: int | None = None
+    ) -> dict[str, torch.Tensor]:
+        """(B, K, S) initial slots, (B, N, D) features -> {"slots": (B, K, S), "masks": (B, K, N)}."""
+        features = self.norm_features(features)
+        keys, values = self.to_k(features), self.to_v(features)
+        slots, n = init, iters or self.iters
+        attn = None
+        for i in range(n):
+            if self.straight_through and i == n - 1:
+                slots = slots.detach() + init - init.detach()
+            slots, attn = self.step(slots, keys, values)
+        return {"slots": slots, "masks": attn}

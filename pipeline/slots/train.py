@@ -1,0 +1,58 @@
+"""The training loop of slot models: AdamW, linear warm-up then linear decay, a loss curve.
+
+`model.loss(batch) -> (loss, logs)` is the whole model contract; `sample(batch_size)` yields
+batches (cached features, so a step costs only the slot model). Mask peakedness (`mask_max`:
+the mean over patches of the largest slot weight; 1/K while slots are still symmetric) is logged
+with the loss, which shows when slots split.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from pipeline.slots.config import PretrainConfig
+
+
+def lr_factor(step: int, warmup: int, total: int) -> float:
+    """Linear warm-up to 1 over `warmup` steps, then linear decay to 0 at `total`."""
+    if step < warmup:
+        return (step + 1) / warmup
+    return max(0.0, (total - step) / max(1, total - warmup))
+
+
+def train(
+    model: nn.Module,
+    sample: Callable[[int], torch.Tensor],
+    cfg: PretrainConfig,
+    progress: bool = True,
+) -> tuple[list[dict[str, float]], float]:
+    """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second)."""
+    torch.manual_seed(cfg.seed)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, cfg.warmup_steps, cfg.steps))
+    model.train()
+    curve, window = [], []
+    started = time.perf_counter()
+    bar = tqdm(range(cfg.steps), desc=f"pretrain {cfg.model}", disable=not progress)
+    for step in bar:
+        loss, logs = model.loss(sample(cfg.batch_size))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip > 0:
+            nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        sched.step()
+        window.append(logs)
+        if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
+            row = {k: sum(w[k] for w in window) / len(window) for k in window[0]}
+            row.update(step=step + 1, lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - started, 2))
+            curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
+            bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
+            window = []
+    model.eval()
+    return curve, cfg.steps / (time.perf_counter() - started)

@@ -1,0 +1,208 @@
+"""VIDEOSAUR (Zadaianchuk et al. 2023): DINOSAUR for video.
+
+Per frame t: a corrector (slot attention) refines slots initialised from the predictor's output
+at t-1 (from the initializer at t = 0); a transformer predictor maps them to the initial slots of
+t+1; a SlotMixer decoder (Sajjadi et al. 2022: an allocator transformer lets every position attend
+to the slots, a softmax over slots mixes them, an MLP renders the mix) decodes each frame. The loss
+is the temporal similarity loss -- the decoder predicts, for each patch of t, the softmax affinity
+of its feature to every patch of t+1 -- plus a weighted feature reconstruction loss.
+`step` runs one frame; `forward` runs a clip as a loop over `step`, so frame-by-frame equals
+the whole clip. Parameter names follow VIDEOSAUR's, for mapping released checkpoints.
+Shape legend: B batch, T time, N patches, D backbone dim, K slots, S slot dim, E embed dim.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from pipeline.slots.dinosaur import InputMLP
+from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
+
+
+class Attention(nn.Module):
+    """Multi-head attention with a query projection `q` and a joint key-value projection `kv`.
+
+    `logit_scale` multiplies query-key dots; None is the usual head_dim ** -0.5.
+    """
+
+    def __init__(self, dim: int, heads: int, kv_dim: int | None = None, logit_scale: float | None = None) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"dim {dim} must divide by heads {heads}")
+        self.heads, self.head_dim = heads, dim // heads
+        self.q = nn.Linear(dim, dim)
+        self.kv = nn.Linear(kv_dim or dim, 2 * dim)
+        self.out_proj = nn.Linear(dim, dim)
+        self.logit_scale = self.head_dim**-0.5 if logit_scale is None else logit_scale
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        b, n, d = x.shape
+        q = self.q(x).view(b, n, self.heads, self.head_dim).transpose(1, 2)
+        k, v = self.kv(memory).view(b, memory.shape[1], 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        attn = (q @ k.transpose(-2, -1) * self.logit_scale).softmax(dim=-1)
+        return self.out_proj((attn @ v).transpose(1, 2).reshape(b, n, d))
+
+
+class Block(nn.Module):
+    """Pre-norm transformer block; attends to `memory` when given (cross), else to itself."""
+
+    def __init__(self, dim: int, heads: int, hidden: int, kv_dim: int | None = None,
+                 logit_scale: float | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.self_attn = Attention(dim, heads, kv_dim, logit_scale)
+        self.linear1, self.linear2 = nn.Linear(dim, hidden), nn.Linear(hidden, dim)
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+        h = self.norm1(x)
+        x = x + self.self_attn(h, h if memory is None else memory)
+        return x + self.linear2(F.relu(self.linear1(self.norm2(x))))
+
+
+class Transformer(nn.Module):
+    """A stack of `Block`s: (B, L, E) [, memory (B, M, kv_dim)] -> (B, L, E)."""
+
+    def __init__(self, dim: int, layers: int, heads: int, hidden: int, kv_dim: int | None = None,
+                 logit_scale: float | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.blocks = nn.ModuleList(Block(dim, heads, hidden, kv_dim, logit_scale) for _ in range(layers))
+
+    def forward(self, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+        for block in self.blocks:
+            x = block(x, memory)
+        return x
+
+
+class SlotMixerDecoder(nn.Module):
+    """(B, K, S) -> reconstruction (B, N, out_dim), masks (B, K, N).
+
+    Positions (learned embeddings) attend to the slots through the allocator; each position's
+    query scores the slots, a softmax over slots mixes them (the masks), and the renderer MLP
+    decodes the mixed slot plus the position embedding.
+    """
+
+    def __init__(self, slot_dim: int, out_dim: int, embed_dim: int, n_patches: int, allocator_layers: int = 2,
+                 heads: int = 4, hidden: int = 512, logit_scale: float | None = None,
+                 renderer_dims: tuple[int, ...] | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.allocator = Transformer(embed_dim, allocator_layers, heads, hidden, slot_dim, logit_scale)
+        att = max(embed_dim, slot_dim)
+        self.to_q = nn.Linear(embed_dim, att, bias=False)
+        self.to_k = nn.Linear(slot_dim, att, bias=False)
+        self.scale = att**-0.5
+        self.pos_emb = nn.Parameter(torch.randn(1, n_patches, embed_dim) * embed_dim**-0.5)
+        dims = renderer_dims or (hidden,) * 3
+        self.renderer = MLP(slot_dim, dims[-1], dims[:-1])
+        self.output_transform = nn.Linear(dims[-1], out_dim)
+        if embed_dim != slot_dim:
+            raise ValueError(f"pos_embed 'add' needs embed_dim == slot_dim, got {embed_dim}, {slot_dim}")
+
+    def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
+        pos = self.pos_emb.expand(len(slots), -1, -1)
+        queries = self.allocator(pos, memory=slots)
+        dots = torch.einsum("bne,bke->bnk", self.to_q(queries), self.to_k(slots)) * self.scale
+        attn = dots.softmax(dim=-1)  # (B, N, K)
+        mixed = torch.einsum("bnk,bks->bns", attn, slots) + pos
+        recon = self.output_transform(F.relu(self.renderer(mixed)))
+        return {"reconstruction": recon, "masks": attn.transpose(1, 2)}
+
+
+def similarity_target(features: torch.Tensor, temperature: float) -> torch.Tensor:
+    """(B, T, N, D) -> (B, T-1, N, N): softmax over patches of t+1 of cos(x_t[i], x_{t+1}[j]) / temp."""
+    x = F.normalize(features, dim=-1)
+    dots = torch.einsum("btnd,btmd->btnm", x[:, :-1], x[:, 1:])
+    return (dots / temperature).softmax(dim=-1)
+
+
+def temporal_similarity_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy between predicted affinity logits (B, T-1, N, N) and the target rows."""
+    return -(target * logits.log_softmax(dim=-1)).sum(-1).mean()
+
+
+class Videosaur(nn.Module):
+    """Initializer -> input MLP -> (corrector, predictor) scanned over time -> SlotMixer decoder.
+
+    The decoder's output per position is [D reconstructed features | N affinity logits to t+1].
+    Args mirror `Dinosaur`, plus the predictor and allocator shapes and the loss settings;
+    `logit_scale`, `renderer_dims` and `out_dim` let a released checkpoint's layout be rebuilt.
+    """
+
+    def __init__(
+        self,
+        feat_dim: int,
+        n_patches: int,
+        n_slots: int = 8,
+        slot_dim: int = 128,
+        iters: int = 3,
+        init: str = "learned",
+        straight_through: bool = True,
+        proj_dim: int = 128,
+        decoder_hidden: int = 256,
+        allocator_layers: int = 2,
+        predictor_layers: int = 1,
+        predictor_hidden: int = 512,
+        predictor_heads: int = 4,
+        sim_temperature: float = 0.075,
+        featrec_weight: float = 0.1,
+        logit_scale: float | None = None,
+        proj_hidden: int | None = None,
+        mlp_hidden: int | None = None,
+        renderer_dims: tuple[int, ...] | None = None,
+        out_dim: int | None = None,
+    ) -> None:
+        super().__init__()
+        self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
+        self.sim_temperature, self.featrec_weight = sim_temperature, featrec_weight
+        self.initializer = build_initializer(init, n_slots, slot_dim)
+        self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
+        self.corrector = SlotAttention(proj_dim, slot_dim, hidden_dim=mlp_hidden, iters=iters,
+                                       straight_through=straight_through)  # fmt: skip
+        self.predictor = Transformer(slot_dim, predictor_layers, predictor_heads, predictor_hidden,
+                                     logit_scale=logit_scale)  # fmt: skip
+        self.decoder = SlotMixerDecoder(slot_dim, out_dim or feat_dim + n_patches, slot_dim, n_patches,
+                                        allocator_layers, predictor_heads, decoder_hidden, logit_scale,
+                                        renderer_dims)  # fmt: skip
+        self.register_buffer("feature_mean", torch.zeros(feat_dim))
+        self.register_buffer("feature_std", torch.ones(feat_dim))
+
+    def normalize(self, features: torch.Tensor) -> torch.Tensor:
+        """Raw backbone features -> the standardised ones the model groups and reconstructs."""
+        return (features - self.feature_mean) / self.feature_std
+
+    def step(
+        self, features: torch.Tensor, state: torch.Tensor | None, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
+        """One frame: (B, N, D) raw features, predicted slots of t-1 (B, K, S) or None ->
+        {"slots", "masks" (B, K, N), "predicted" (the next frame's initial slots)}."""
+        init = self.initializer(len(features), generator) if state is None else state
+        out = self.corrector(init, self.project(self.normalize(features)))
+        return {**out, "predicted": self.predictor(out["slots"])}
+
+    def forward(self, clip: torch.Tensor, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """(B, T, N, D) raw -> slots (B, T, K, S), masks and decoder_masks (B, T, K, N),
+        reconstruction (B, T, N, D), affinity logits (B, T, N, N)."""
+        state, steps = None, []
+        for t in range(clip.shape[1]):
+            out = self.step(clip[:, t], state, generator)
+            steps.append(out)
+            state = out["predicted"]
+        slots = torch.stack([s["slots"] for s in steps], 1)
+        b, t, k, s = slots.shape
+        dec = self.decoder(slots.reshape(b * t, k, s))
+        recon, logits = dec["reconstruction"].reshape(b, t, self.n_patches, -1).split(
+            (self.feat_dim, self.n_patches), dim=-1)  # fmt: skip
+        return {"slots": slots, "masks": torch.stack([s["masks"] for s in steps], 1),
+                "decoder_masks": dec["masks"].reshape(b, t, k, -1), "reconstruction": recon,
+                "affinity_logits": logits, "target": self.normalize(clip)}  # fmt: skip
+
+    def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        """(B, T, N, D) clips -> temporal similarity CE + featrec_weight * feature MSE."""
+        out = self(batch)
+        target = similarity_target(out["target"], self.sim_temperature)
+        timesim = temporal_similarity_loss(out["affinity_logits"][:, :-1], target)
+        mse = (out["reconstruction"] - out["target"]).pow(2).mean()
+        loss = timesim + self.featrec_weight * mse
+        peak = float(out["decoder_masks"].detach().max(dim=2).values.mean())
+        return loss, {"loss": loss.item(), "timesim": timesim.item(), "mse": mse.item(), "mask_max": peak}

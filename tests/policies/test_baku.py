@@ -1,0 +1,156 @@
+"""The BAKU-style policy: shapes for every kind, causality, save/load, overfitting, the runner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
+from pipeline.policies.normalize import Normalizer
+from pipeline.policies.runner import PolicyRunner
+from pipeline.policies.train import masked_mse
+
+KINDS = {"global": (1, 32), "dense": (9, 16), "slots": (5, 24), "blind": (0, 0)}
+
+
+def small(kind: str, views: int = 2, **kw) -> BakuConfig:
+    n, d = KINDS[kind]
+    base = dict(kind=kind, views=views if kind != "blind" else 0, tokens=n, token_dim=d, proprio_dim=4,
+                text_dim=8, action_dim=3, history=3, chunk=4, width=32, layers=2, heads=4,
+                head_hidden=32, dropout=0.0)  # fmt: skip
+    return BakuConfig(**{**base, **kw})
+
+
+def inputs(cfg: BakuConfig, b: int = 5, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    tokens = None
+    if cfg.kind != "blind":
+        tokens = torch.randn(b, cfg.history, cfg.views, cfg.tokens, cfg.token_dim, generator=g)
+    return tokens, torch.randn(b, cfg.history, cfg.proprio_dim, generator=g), torch.randn(b, cfg.text_dim, generator=g)
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+@pytest.mark.parametrize("views", [1, 3])
+def test_forward_backward(kind, views):
+    cfg = small(kind, views)
+    model = BakuPolicy(cfg)
+    out = model(*inputs(cfg))
+    assert out.shape == (5, cfg.history, cfg.chunk, cfg.action_dim)
+    out.pow(2).mean().backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+
+
+@pytest.mark.parametrize("kind", ["global", "dense", "slots"])
+def test_later_steps_cannot_change_earlier_outputs(kind):
+    cfg = small(kind)
+    model = BakuPolicy(cfg).eval()
+    tokens, proprio, task = inputs(cfg)
+    base = model(tokens, proprio, task)
+    tokens2, proprio2 = tokens.clone(), proprio.clone()
+    tokens2[:, -1] += 10.0
+    proprio2[:, -1] -= 5.0
+    changed = model(tokens2, proprio2, task)
+    torch.testing.assert_close(changed[:, :-1], base[:, :-1])
+    assert not torch.allclose(changed[:, -1], base[:, -1])
+
+
+def bundle_for(cfg: BakuConfig) -> PolicyBundle:
+    torch.manual_seed(0)
+    return PolicyBundle(
+        BakuPolicy(cfg).eval(),
+        Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
+        Normalizer(np.full(3, 0.5, np.float32), np.full(3, 2.0, np.float32)),
+        ["open the drawer", "press the button"],
+        np.random.default_rng(0).normal(size=(2, 8)).astype(np.float32),
+        {"name": "enc", "kind": cfg.kind, "token_shape": [cfg.tokens, cfg.token_dim], "weights_sha256": "abc"},
+        {"step": 1},
+    )
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_save_load_bit_exact(tmp_path, kind):
+    cfg = small(kind)
+    bundle = bundle_for(cfg)
+    save_checkpoint(tmp_path / "ckpt", bundle)
+    loaded = load_checkpoint(tmp_path / "ckpt")
+    for (k, a), (_, b) in zip(bundle.model.state_dict().items(), loaded.model.state_dict().items()):
+        assert torch.equal(a, b), k
+    x = inputs(cfg)
+    assert torch.equal(bundle.model(*x), loaded.model(*x))
+    np.testing.assert_array_equal(loaded.action_norm.std, bundle.action_norm.std)
+    assert loaded.instructions == bundle.instructions and loaded.encoder == bundle.encoder
+
+
+def test_checkpoint_refuses_other_features():
+    bundle = bundle_for(small("dense"))
+    good = dict(bundle.encoder)
+    bundle.check_features(good)
+    for key, value in [("kind", "slots"), ("token_shape", [16, 16]), ("name", "other"), ("weights_sha256", "x")]:
+        with pytest.raises(ValueError, match=f"{key}="):
+            bundle.check_features({**good, key: value})
+
+
+def test_missing_checkpoint_is_clear(tmp_path):
+    with pytest.raises(FileNotFoundError, match="not a policy checkpoint"):
+        load_checkpoint(tmp_path / "none")
+
+
+def test_overfits_a_tiny_dataset():
+    torch.manual_seed(0)
+    cfg = small("slots")
+    model = BakuPolicy(cfg)
+    tokens, proprio, task = inputs(cfg, b=8)
+    target = torch.randn(8, cfg.history, cfg.chunk, cfg.action_dim)
+    valid = torch.ones(8, cfg.history, cfg.chunk, dtype=torch.bool)
+    optim = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    first = None
+    for _ in range(300):
+        loss = masked_mse(model(tokens, proprio, task), target, valid)
+        first = first if first is not None else loss.item()
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+    assert loss.item() < 0.05 * first
+
+
+def test_masked_loss_ignores_invalid_entries():
+    pred, target = torch.zeros(1, 1, 2, 1), torch.tensor([[[[1.0], [100.0]]]])
+    valid = torch.tensor([[[True, False]]])
+    assert masked_mse(pred, target, valid).item() == pytest.approx(1.0)
+
+
+def test_runner_history_reset_and_aggregation():
+    cfg = small("global", views=1)
+    runner = PolicyRunner(bundle_for(cfg))
+    runner.reset(2)
+    rng = np.random.default_rng(0)
+    obs = [(rng.normal(size=(2, 1, 1, 32)).astype(np.float32), rng.normal(size=(2, 4)).astype(np.float32))
+           for _ in range(5)]  # fmt: skip
+    tasks = ["open the drawer", "press the button"]
+    first = [runner.act(t, p, tasks) for t, p in obs]
+    assert first[0].shape == (2, 3)
+    runner.reset(2)
+    assert runner.steps == 0 and not runner._filled.any()
+    again = [runner.act(t, p, tasks) for t, p in obs]
+    for a, b in zip(first, again):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)  # reset forgets everything
+    plain = PolicyRunner(bundle_for(cfg), aggregate=False)
+    plain.reset(2)
+    assert not np.allclose([plain.act(t, p, tasks) for t, p in obs][1], first[1])
+    with pytest.raises(KeyError, match="not trained on"):
+        runner.act(*obs[0], ["fly"] * 2)
+
+
+def test_aggregation_weights_match_the_formula():
+    cfg = small("blind", chunk=3)
+    runner = PolicyRunner(bundle_for(cfg))
+    runner.reset(1)
+    chunks = [np.full((1, 3, 3), v, np.float32) for v in (1.0, 2.0, 3.0)]
+    for c in chunks[:2]:
+        runner._next(c)
+    got = runner._next(chunks[2])
+    w = np.exp(-0.01 * np.arange(3))
+    np.testing.assert_allclose(got[0], np.full(3, (w * [1, 2, 3]).sum() / w.sum()), rtol=1e-6)

@@ -1,0 +1,113 @@
+"""The train stage on a real tiny store: outputs, resume, NaN stop, instruction embeddings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.config import Params, TrainConfig
+from pipeline.demos.reader import DemoStore
+from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.features.encode import encode_store
+from pipeline.policies import train as train_module
+from pipeline.policies.checkpoint import load_checkpoint
+from pipeline.policies.fit import fit_policy
+from pipeline.policies.text import embed_instructions
+
+OPTIONS = EncoderOptions(image_size=64)
+TRAIN = TrainConfig(steps=30, batch_size=16, width=32, layers=1,
+                    heads=2, head_hidden=32, eval_every=10, checkpoint_every=10, val_fraction=0.25,
+                    history=2, chunk=4)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def features(tiny_store, tmp_path_factory):
+    out = tmp_path_factory.mktemp("features") / "efficientnet_lite0.zarr"
+    encoder = build_encoder("efficientnet_lite0", OPTIONS)
+    encode_store(DemoStore(tiny_store), encoder, OPTIONS, out, progress=False)
+    return out
+
+
+def params(**train) -> Params:
+    return Params(encoders={"efficientnet_lite0": OPTIONS}, train=dataclasses.replace(TRAIN, **train))
+
+
+def test_train_writes_a_loadable_policy(tiny_store, features, tmp_path):
+    out = tmp_path / "p"
+    metrics = fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, out, progress=False)
+    assert metrics["steps"] == 30 and np.isfinite(metrics["val_loss"]) and metrics["val_episodes"] == 2
+    bundle = load_checkpoint(out / "policy")
+    assert bundle.encoder["kind"] == "global" and bundle.model.cfg.views == 2
+    assert len(bundle.instructions) == 2 and bundle.task_embeddings.shape == (2, 384)
+    log = (out / "log.csv").read_text().splitlines()
+    assert log[0] == "step,train_loss,val_loss" and len(log) == 31
+    assert not (tmp_path / ".p.resume").exists()
+    with pytest.raises(FileExistsError):
+        fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, out, progress=False)
+
+
+def test_blind_policy_needs_no_features(tiny_store, tmp_path):
+    metrics = fit_policy(params(steps=10), "blind", 0, tiny_store, None, tmp_path / "b", progress=False)
+    assert load_checkpoint(tmp_path / "b" / "policy").model.cfg.kind == "blind"
+    assert metrics["encoder"] == "blind"
+
+
+def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatch):
+    whole = tmp_path / "whole"
+    fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, whole, progress=False)
+    cut = tmp_path / "cut"
+    real = train_module.masked_mse
+    calls = {"n": 0}
+
+    def dies_at_25(*args):
+        calls["n"] += 1
+        if calls["n"] > 25 + 3 * 1:  # 25 train steps plus two validation passes so far
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(train_module, "masked_mse", dies_at_25)
+    with pytest.raises(KeyboardInterrupt):
+        fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    assert (tmp_path / ".cut.resume" / "last").exists() and not (cut / "policy").exists()
+    monkeypatch.setattr(train_module, "masked_mse", real)
+    fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    a, b = load_checkpoint(whole / "policy").model, load_checkpoint(cut / "policy").model
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        torch.testing.assert_close(x, y, msg=k)
+
+
+def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp_path, monkeypatch):
+    real = train_module.masked_mse
+    calls = {"n": 0}
+
+    def nan_after_15(*args):
+        calls["n"] += 1
+        value = real(*args)
+        return value * float("nan") if calls["n"] > 16 else value
+
+    monkeypatch.setattr(train_module, "masked_mse", nan_after_15)
+    with pytest.raises(train_module.NonFiniteLoss, match="last good checkpoint"):
+        fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, tmp_path / "n", progress=False)
+    last = load_checkpoint(tmp_path / ".n.resume" / "last")
+    assert last.meta["step"] == 10
+    assert all(torch.isfinite(p).all() for p in last.model.parameters())
+
+
+def test_wrong_feature_store_is_refused(tiny_store, features, tmp_path):
+    from pipeline.storage import StoreError
+
+    with pytest.raises(StoreError, match="name='efficientnet_lite0', but 'efficientnet_lite0_dense'"):
+        fit_policy(Params(encoders={"efficientnet_lite0_dense": OPTIONS}, train=TRAIN),
+                   "efficientnet_lite0_dense", 0, tiny_store, features, tmp_path / "w", progress=False)  # fmt: skip
+    with pytest.raises(ValueError, match="not under `encoders:`"):
+        fit_policy(params(), "resnet50", 0, tiny_store, features, tmp_path / "w", progress=False)
+
+
+def test_instruction_embeddings_are_real_sentence_embeddings():
+    e = embed_instructions(["open the drawer", "pull the drawer open", "hammer the screw into the wall"])
+    assert e.shape == (3, 384)
+    np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, rtol=1e-5)
+    assert e[0] @ e[1] > e[0] @ e[2] + 0.2  # paraphrases are closer than other tasks

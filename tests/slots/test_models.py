@@ -1,0 +1,146 @@
+"""Slot Attention, DINOSAUR and VIDEOSAUR: shapes, masks, symmetry, learning, checkpoints."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from pipeline.slots.checkpoint import build_model, load_checkpoint, save_checkpoint
+from pipeline.slots.config import PAPER, PretrainConfig
+from pipeline.slots.dinosaur import Dinosaur
+from pipeline.slots.slot_attention import SlotAttention
+from pipeline.slots.videosaur import Videosaur, similarity_target
+
+B, N, D, K, S = 3, 16, 12, 4, 32
+
+
+def small(model: str, **kw) -> PretrainConfig:
+    return PretrainConfig(model=model, n_slots=K, slot_dim=S, feature_dim=16, decoder_hidden=32,
+                          predictor_hidden=32, steps=10, warmup_steps=1, **kw)  # fmt: skip
+
+
+@pytest.fixture
+def features():
+    return torch.randn(B, N, D, generator=torch.Generator().manual_seed(0))
+
+
+@pytest.mark.parametrize("straight_through", [False, True])
+def test_slot_attention_shapes_and_masks(features, straight_through):
+    sa = SlotAttention(D, S, iters=3, straight_through=straight_through)
+    out = sa(torch.randn(B, K, S), features)
+    assert set(out) == {"slots", "masks"}
+    assert out["slots"].shape == (B, K, S) and out["masks"].shape == (B, K, N)
+    torch.testing.assert_close(out["masks"].sum(1), torch.ones(B, N))
+
+
+def test_slot_attention_is_equivariant_to_permuting_initial_slots(features):
+    torch.manual_seed(0)
+    sa = SlotAttention(D, S, iters=3).eval()
+    init = torch.randn(B, K, S)
+    perm = torch.tensor([2, 0, 3, 1])
+    out, out_perm = sa(init, features), sa(init[:, perm], features)
+    torch.testing.assert_close(out_perm["slots"], out["slots"][:, perm], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(out_perm["masks"], out["masks"][:, perm], atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+def test_model_outputs(model):
+    net = build_model(small(model), D, N)
+    if model == "dinosaur":
+        out = net(torch.randn(B, N, D))
+        assert out["slots"].shape == (B, K, S) and out["reconstruction"].shape == (B, N, D)
+        masks = out["decoder_masks"]
+    else:
+        out = net(torch.randn(B, 3, N, D))
+        assert out["slots"].shape == (B, 3, K, S) and out["affinity_logits"].shape == (B, 3, N, N)
+        masks = out["decoder_masks"]
+        assert masks.shape == (B, 3, K, N)
+    torch.testing.assert_close(masks.sum(-2), torch.ones(masks.shape[:-2] + (N,)))
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+def test_a_few_steps_on_a_fixed_batch_lower_the_loss(model):
+    torch.manual_seed(0)
+    net = build_model(small(model), D, N)
+    prototypes = torch.randn(3, D) * 2
+    regions = torch.randint(3, (8, 1 if model == "dinosaur" else 3, N))
+    batch = prototypes[regions] + 0.1 * torch.randn(*regions.shape, D)  # a few "objects" per frame
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    first = None
+    for _ in range(30):
+        loss, logs = net.loss(batch)
+        first = first or logs
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    last = net.loss(batch)[1]
+    assert last["mse"] < 0.8 * first["mse"]
+    assert last["loss"] < 0.97 * first["loss"]  # VIDEOSAUR's CE is bounded below by the target entropy
+    assert {"loss", "mse", "mask_max"} <= set(logs)
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+def test_checkpoint_round_trip_is_bit_exact(tmp_path, model):
+    torch.manual_seed(0)
+    cfg = small(model, init="random")
+    net = build_model(cfg, D, N).eval()
+    net.feature_mean.fill_(0.5)
+    save_checkpoint(net, cfg, {"name": "test"}, tmp_path)
+    again, cfg2, meta = load_checkpoint(tmp_path)
+    assert cfg2 == cfg and meta["backbone"] == {"name": "test"}
+    for (k, a), (k2, b) in zip(net.state_dict().items(), again.state_dict().items()):
+        assert k == k2 and torch.equal(a, b), k
+    x = torch.randn(2, 3, N, D)
+    g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
+    with torch.no_grad():
+        a = net(x if model == "videosaur" else x[:, 0], generator=g())
+        b = again(x if model == "videosaur" else x[:, 0], generator=g())
+    assert torch.equal(a["slots"], b["slots"])
+
+
+def test_videosaur_frame_by_frame_equals_the_whole_clip():
+    torch.manual_seed(0)
+    net: Videosaur = build_model(small("videosaur"), D, N).eval()
+    clip = torch.randn(2, 5, N, D)
+    with torch.no_grad():
+        whole = net(clip)
+        state, slots = None, []
+        for t in range(clip.shape[1]):
+            out = net.step(clip[:, t], state)
+            slots.append(out["slots"])
+            state = out["predicted"]
+    torch.testing.assert_close(torch.stack(slots, 1), whole["slots"], atol=0, rtol=0)
+
+
+def test_similarity_target_rows_are_distributions():
+    target = similarity_target(torch.randn(2, 3, N, D), 0.1)
+    assert target.shape == (2, 2, N, N)
+    torch.testing.assert_close(target.sum(-1), torch.ones(2, 2, N))
+
+
+def test_straight_through_reaches_learned_queries(features):
+    net = Dinosaur(D, N, n_slots=K, slot_dim=S, init="learned", straight_through=True)
+    net.loss(features)[0].backward()
+    assert net.initializer.slots.grad is not None and net.initializer.slots.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("bad,match", [
+    ({"n_slots": 0}, "n_slots must be positive"),
+    ({"holdout_fraction": 1.0}, "holdout_fraction"),
+    ({"warmup_steps": 5000, "steps": 100}, "warmup_steps"),
+    ({"backbone": "efficientnet_lite0", "feature_stride": 14}, "feature_stride"),
+    ({"model": "videosaur", "clip_len": 1}, "clip_len"),
+])  # fmt: skip
+def test_config_refuses_bad_values(bad, match):
+    with pytest.raises(ValueError, match=match):
+        PretrainConfig(**bad)
+
+
+def test_paper_settings_and_unknown_keys():
+    from pipeline.config import ConfigError, from_mapping
+
+    assert (PAPER.n_slots, PAPER.slot_dim, PAPER.iters, PAPER.batch_size, PAPER.steps) == (10, 128, 3, 128, 100_000)
+    with pytest.raises(ConfigError, match="allowed keys"):
+        from_mapping(PretrainConfig, {"n_slot": 3})
+    cfg = from_mapping(PretrainConfig, {"sources": [{"path": "a", "weight": 2}], "model": "videosaur"})
+    assert cfg.sources[0].weight == 2.0 and cfg.frames_per_sample == 3
