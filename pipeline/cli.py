@@ -69,9 +69,12 @@ def render(
 
     cfg = load_params(params).render
     SUITES.get(suite)
+    from pipeline.demos.render import check_request
+
     if suite not in cfg:
         raise ValueError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
     out = out or Path("data/demos") / suite
+    check_request(suite, cfg[suite])  # unknown tasks and cameras fail before any env is built
     summary = render_demos(suite, cfg[suite], out, scenes_for(suite, cfg[suite]), overwrite, progress)
     sheets = write_contact_sheets(DemoStore(out), previews or Path("data/previews") / suite)
     typer.echo(
@@ -83,10 +86,12 @@ def render(
 
 
 def scenes_for(suite: str, cfg: Any) -> Any:
-    """The scene factory of the render section's condition (None for the clean scene)."""
-    if cfg.condition == "id":
-        return None
-    raise ValueError(f"unknown condition {cfg.condition!r}; known: id")
+    """The scene factory of a render section: its condition, drawn from its pool."""
+    from pipeline.envs.base import RenderSettings
+    from pipeline.envs.scenes import ConditionScene
+
+    settings = RenderSettings(cfg.cameras, *cfg.resolution, cfg.quality, cfg.segmentation)
+    return ConditionScene(cfg.condition, cfg.pool, settings)
 
 
 @app.command()
