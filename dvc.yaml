@@ -103,3 +103,55 @@ stages:
           y: train_loss
     metrics:
       - data/metrics/train/${train.suite}/blind/${item.seed}.json
+
+  evaluate:
+    matrix:
+      encoder: ${sweep.encoders}
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/evaluate.py --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${evaluate.suite}
+      --out data/eval/${evaluate.suite}/${item.encoder}/${item.seed}
+      --metrics data/metrics/eval/${evaluate.suite}/${item.encoder}/${item.seed}.json
+    deps:
+      - stages/evaluate.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/eval
+      - pipeline/envs
+      - pipeline/encoders
+      - pipeline/policies
+      - data/demos/${evaluate.suite}
+      - data/features/${evaluate.suite}/${item.encoder}.zarr
+      - data/models/policy/${evaluate.suite}/${item.encoder}/${item.seed}/policy
+    params:
+      - evaluate
+      - encoders.${item.encoder}
+    outs:
+      - data/eval/${evaluate.suite}/${item.encoder}/${item.seed}
+    metrics:
+      - data/metrics/eval/${evaluate.suite}/${item.encoder}/${item.seed}.json
+
+  evaluate_blind:
+    matrix:
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/evaluate.py --encoder blind --seed ${item.seed}
+      --demos data/demos/${evaluate.suite}
+      --out data/eval/${evaluate.suite}/blind/${item.seed}
+      --metrics data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json
+    deps:
+      - stages/evaluate.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/eval
+      - pipeline/envs
+      - pipeline/policies
+      - data/demos/${evaluate.suite}
+      - data/models/policy/${evaluate.suite}/blind/${item.seed}/policy
+    params:
+      - evaluate
+    outs:
+      - data/eval/${evaluate.suite}/blind/${item.seed}
+    metrics:
+      - data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json

@@ -52,3 +52,14 @@ train:
   checkpoint_every: 500
   text_model: all-MiniLM-L6-v2
   threads: 0
+
+evaluate:
+  suite: metaworld
+  conditions: [id, distractors-easy, distractors-hard, textures, lighting]
+  episodes_per_task: 10
+  horizon: 300
+  workers: 2
+  videos_per_condition: 1
+  seed: 0
+  aggregate: true
+  check_frames: 4

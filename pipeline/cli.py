@@ -155,6 +155,42 @@ def train(
 
 
 @app.command()
+@clear_errors
+def evaluate(
+    encoder: Annotated[str, typer.Option(help="An encoder under `sweep.encoders`, `blind`, or `expert`.")],
+    seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
+    params: ParamsOption = Path("params.yaml"),
+    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")] = None,
+    policy: Annotated[Path | None, typer.Option(help="Policy checkpoint folder [default: the train stage's].")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>].")] = None,
+    metrics: Annotated[Path | None, typer.Option(help="Where to write the summary JSON for DVC.")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing evaluation.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Roll a trained policy out in the live simulator under every condition of `evaluate`."""
+    from pipeline.config import load_params
+    from pipeline.eval.evaluate import evaluate as run_evaluation
+
+    cfg = load_params(params)
+    out = out or Path("data/eval") / cfg.evaluate.suite / encoder / str(seed)
+    summary = run_evaluation(cfg, encoder, seed, out, demos, policy, overwrite, progress)
+    for condition, entry in summary["conditions"].items():
+        lo, hi = entry["ci95"]
+        typer.echo(f"{encoder} seed {seed} {condition:26s} success {entry['success']:.2f} "
+                   f"[{lo:.2f}, {hi:.2f}] over {entry['episodes']} episodes")  # fmt: skip
+    write_metrics(metrics, {k: summary[k] for k in ("encoder", "seed", "conditions", "check")})
+
+
+@app.command()
+def conditions() -> None:
+    """List the visual conditions of the generalization suite."""
+    from pipeline.envs.conditions import CONDITIONS
+
+    for name in CONDITIONS.names():
+        typer.echo(name)
+
+
+@app.command()
 def encoders() -> None:
     """List the registered encoders with their kind and token shape (random init, no download)."""
     import pipeline.encoders.families  # noqa: F401

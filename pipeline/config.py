@@ -263,6 +263,43 @@ class TrainConfig:
             raise ValueError("warmup_steps and threads must be >= 0")
 
 
+DEFAULT_CONDITIONS = ("id", "distractors-easy", "distractors-hard", "textures", "lighting")
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """The evaluate stage: live rollouts per task and condition, eval seeds apart from demo seeds."""
+
+    suite: str = "metaworld"
+    """Suite whose demo store (cameras, size, quality) and tasks are evaluated."""
+    conditions: tuple[str, ...] = DEFAULT_CONDITIONS
+    """Visual conditions (`manirep conditions`); `id` is in distribution."""
+    episodes_per_task: int = 10
+    """Rollouts per task and condition (paper: 50)."""
+    horizon: int = 300
+    """Step cap per rollout (MetaWorld's limit is 500)."""
+    workers: int = 2
+    """Env worker processes; 0 steps the env in this process."""
+    videos_per_condition: int = 1
+    """Rollout videos kept per condition."""
+    seed: int = 0
+    """Base of the evaluation seeds (split 'eval', disjoint from the demonstrations')."""
+    aggregate: bool = True
+    """Temporal aggregation of overlapping action chunks."""
+    check_frames: int = 4
+    """Frames of a replayed demonstration whose online features must equal the stored ones."""
+
+    def __post_init__(self) -> None:
+        for name in ("episodes_per_task", "horizon"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("workers", "videos_per_condition", "check_frames"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not self.conditions or len(set(self.conditions)) != len(self.conditions):
+            raise ValueError(f"conditions must be non-empty and not repeat: {list(self.conditions)}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """Which policies the pipeline trains and evaluates: encoders x seeds (DVC matrix stages)."""
@@ -295,6 +332,8 @@ class Params:
     """Settings of the train stages."""
     sweep: SweepConfig = dataclasses.field(default_factory=SweepConfig)
     """The encoders x seeds the pipeline trains and evaluates."""
+    evaluate: EvalConfig = dataclasses.field(default_factory=EvalConfig)
+    """Settings of the evaluate stages."""
 
     def __post_init__(self) -> None:
         unknown = [e for e in self.sweep.encoders if e not in self.encoders]

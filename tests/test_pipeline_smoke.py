@@ -30,6 +30,8 @@ TINY = {
     "sweep": {"encoders": ["efficientnet_lite0"], "seeds": [0]},
     "train": {"suite": "metaworld", "steps": 5, "batch_size": 8, "width": 32, "layers": 1, "heads": 2, "head_hidden": 32,
               "history": 2, "chunk": 4, "eval_every": 5, "checkpoint_every": 5, "val_fraction": 0.0},
+    "evaluate": {"suite": "metaworld", "conditions": ["id"], "episodes_per_task": 1, "horizon": 10,
+                 "workers": 0, "videos_per_condition": 0, "check_frames": 2},
 }
 
 
@@ -74,6 +76,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'train@efficientnet_lite0-0'" in first
     assert "Running stage 'train_blind@0'" in first
     assert (repo / "data/models/policy/metaworld/efficientnet_lite0/0/policy/model.safetensors").is_file()
+    assert "Running stage 'evaluate@efficientnet_lite0-0'" in first
+    assert "Running stage 'evaluate_blind@0'" in first
+    assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"

@@ -124,6 +124,9 @@ class MetaWorldEnv:
         self.instruction = INSTRUCTIONS.get(self.task, self.task.replace("-", " "))
         self._env = _env_class(self.task, scene_edit)()
         self._env._partially_observable = False
+        # the observation space was cached while the goal was hidden; drop it, or every step
+        # clips the goal entries of the state to zero
+        self._env.__dict__.pop("sawyer_observation_space", None)
         self._env._freeze_rand_vec = False
         self._env.seeded_rand_vec = True
         self._env._set_task_called = True

@@ -1,9 +1,9 @@
 """Bench of the visual conditions: expert success per task x condition, and render cost vs `id`.
 
 Each episode draws its own eval value (seeds from `seed_for("eval", ...)`) and runs the scripted
-expert until success or the horizon. The first episode of every task x condition also renders
-every step; each condition's render cost is the median frame time over all tasks, as a ratio to
-the median of `id`, timed in the same run.
+expert until success or the horizon. Render cost: per task, one env per condition is reset to the
+first eval episode and the envs render in turn, frame by frame, so that machine load hits all of
+them alike; each condition's cost is its median frame time over all tasks as a ratio to `id`'s.
 
     pytest tests/bench/bench_conditions.py -s -m bench
     python tests/bench/bench_conditions.py --episodes 5 --size 128
@@ -37,46 +37,70 @@ class Cell:
     frame_s: list[float] = field(default_factory=list)  # seconds per rendered frame
 
 
-def run_episode(task: str, condition: str, settings: RenderSettings, seed: int, render: bool):
-    """One expert episode; returns (success, steps, seconds per rendered frame)."""
+def run_episode(task: str, condition: str, settings: RenderSettings, seed: int) -> tuple[bool, int]:
+    """One expert episode without rendering; returns (success, steps)."""
     env, _ = make_env(task, settings, condition, "eval", seed)
-    frame_s: list[float] = []
     try:
         state = env.reset(seed)
         for step in range(1, env.max_steps + 1):
-            if render:
-                start = time.perf_counter()
-                env.render()
-                frame_s.append(time.perf_counter() - start)
             result = env.step(env.expert_action(state))
             state = result.state
             if result.success:
-                return True, step, frame_s
-        return False, env.max_steps, frame_s
+                return True, step
+        return False, env.max_steps
     finally:
         env.close()
 
 
+def time_renders(
+    task: str, conditions: tuple[str, ...], settings: RenderSettings, rounds: int
+) -> dict[str, list[float]]:
+    """Seconds per frame of each condition's env, rendering in turn for `rounds` rounds."""
+    seed = seed_for("eval", 0, task, 0)
+    envs = {c: make_env(task, settings, c, "eval", seed)[0] for c in conditions}
+    times: dict[str, list[float]] = {c: [] for c in conditions}
+    try:
+        for env in envs.values():
+            env.reset(seed)
+            env.render()  # warm up: first frames upload textures
+        for _ in range(rounds):
+            for condition, env in envs.items():
+                start = time.perf_counter()
+                env.render()
+                times[condition].append(time.perf_counter() - start)
+    finally:
+        for env in envs.values():
+            env.close()
+    return times
+
+
 def run_bench(
-    tasks: tuple[str, ...], conditions: tuple[str, ...], episodes: int, settings: RenderSettings
+    tasks: tuple[str, ...],
+    conditions: tuple[str, ...],
+    episodes: int,
+    settings: RenderSettings,
+    rounds: int = 40,
 ) -> dict[tuple[str, str], Cell]:
-    """Every task x condition for `episodes` episodes; the first one also renders every step."""
-    cells: dict[tuple[str, str], Cell] = {}
+    """Every task x condition for `episodes` expert episodes, and `rounds` timed frames."""
+    cells = {(t, c): Cell() for t in tasks for c in conditions}
     for task in tasks:
+        for condition, frame_s in time_renders(task, conditions, settings, rounds).items():
+            cells[task, condition].frame_s = frame_s
         for index in range(episodes):
             seed = seed_for("eval", 0, task, index)
-            for condition in conditions:  # interleaved, so that machine load hits all alike
-                cell = cells.setdefault((task, condition), Cell())
-                success, steps, frame_s = run_episode(task, condition, settings, seed, index == 0)
+            for condition in conditions:
+                cell = cells[task, condition]
+                success, steps = run_episode(task, condition, settings, seed)
                 cell.episodes += 1
                 cell.successes += int(success)
                 cell.steps += [steps] if success else []
-                cell.frame_s += frame_s
     return cells
 
 
-def render_ratios(cells: dict[tuple[str, str], Cell], conditions: tuple[str, ...]) -> dict:
-    """Median seconds per frame of each condition over all tasks, and its ratio to `id`."""
+def render_ratios(
+    cells: dict[tuple[str, str], Cell], conditions: tuple[str, ...]
+) -> dict[str, tuple[float, float]]:
+    """Median seconds per frame of each condition over all tasks, and its ratio to `id`'s."""
     medians = {
         c: float(np.median([s for (_, cc), cell in cells.items() if cc == c for s in cell.frame_s]))
         for c in conditions
@@ -99,6 +123,8 @@ def format_table(
         for c in conditions
     ]
     lines.append(f"{'success rate':<16}" + "".join(f"{r:>{width}.2f}" for r in totals))
+    steps = [np.mean([n for t in tasks for n in cells[t, c].steps] or [np.nan]) for c in conditions]
+    lines.append(f"{'steps to succ.':<16}" + "".join(f"{n:>{width}.1f}" for n in steps))
     ratios = render_ratios(cells, conditions)
     lines.append(
         f"{'render ms':<16}" + "".join(f"{1e3 * ratios[c][0]:>{width}.2f}" for c in conditions)

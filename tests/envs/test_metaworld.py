@@ -102,3 +102,14 @@ def test_seeds_are_stable_and_split_apart():
     assert len(demo) == 150 and not demo & evals
     with pytest.raises(ValueError, match="allowed"):
         seed_for("test", 0, "hammer", 0)
+
+
+def test_goal_is_observed_and_goal_tasks_are_solved():
+    """The goal (state[36:39]) must be visible: with it zeroed, assembly's expert never succeeds."""
+    env = MetaWorldEnv("assembly", SETTINGS)
+    try:
+        states, _, success = rollout(env, seed_for("demo", 0, "assembly", 0), 200)
+        assert np.abs(states[:, 36:39]).sum(1).min() > 0
+        assert success
+    finally:
+        env.close()

@@ -1,0 +1,1 @@
+"""Evaluation by live rollouts: env workers, the rollout loop, metrics with uncertainty."""

@@ -1,0 +1,135 @@
+"""The evaluate stage: a trained policy (or the scripted expert) in live rollouts per condition.
+
+Writes `<out>/episodes.parquet` (task, condition, seed, success, steps, wall time),
+`<out>/summary.json` (per condition: success per task, mean, bootstrap CI) and
+`<out>/videos/<condition>-<task>-<index>.mp4`. Before rolling out it replays a demonstration's
+seed and checks that the encoder sees the features the policy was trained on.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.config import EvalConfig, Params
+from pipeline.demos.reader import DemoStore
+from pipeline.encoders.base import FrozenEncoder, build_encoder
+from pipeline.envs.base import RenderSettings
+from pipeline.eval.metrics import summarize
+from pipeline.eval.rollout import Actor, ExpertActor, Job, PolicyActor, run_rollouts
+from pipeline.eval.video import write_video
+from pipeline.eval.workers import EnvHost, start_hosts
+from pipeline.features.reader import FeatureStore
+from pipeline.policies.checkpoint import load_checkpoint
+from pipeline.policies.fit import BLIND, policy_dir
+from pipeline.policies.runner import PolicyRunner
+from pipeline.seeding import seed_for
+
+EXPERT = "expert"
+
+
+def demo_settings(demos: DemoStore) -> RenderSettings:
+    """The cameras, size and quality the demonstrations were rendered with."""
+    r = demos.request
+    return RenderSettings(tuple(r["cameras"]), *r["resolution"], r["quality"], r["segmentation"])
+
+
+def check_online_features(
+    encoder: FrozenEncoder, demos: DemoStore, features: FeatureStore, frames: int
+) -> float:
+    """Replay demonstration 0's seed under its condition; the largest |online - stored| feature
+    difference over its first `frames` frames (stored features are float16)."""
+    if frames == 0:
+        return 0.0
+    r = demos.request
+    host = EnvHost(r["condition"], r["pool"], demo_settings(demos))
+    try:
+        obs, _ = host.reset(str(demos.episodes["task"][0]), int(demos.episodes["seed"][0]))
+        encoder.reset(1)
+        worst, start = 0.0, int(demos.episodes["start"][0])
+        for t in range(min(frames, int(demos.episodes["length"][0]))):
+            for v, camera in enumerate(demos.cameras):
+                seg = obs.seg[camera][None] if encoder.needs_segmentation else None
+                online = encoder.encode(obs.frames[camera][None], seg).astype(np.float16)
+                stored = features.tokens(camera)[start + t]
+                worst = max(worst, float(np.abs(online[0].astype(np.float32) - stored.astype(np.float32)).max()))
+            obs = host.step(None)  # the demonstration was the expert's
+        return worst
+    finally:
+        host.close()
+
+
+def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig) -> list[Job]:
+    """Every task x episode index, with evaluation seeds."""
+    return [Job(t, i, seed_for("eval", cfg.seed, t, i)) for t in tasks for i in range(cfg.episodes_per_task)]
+
+
+def build_actor(params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None) -> tuple[Actor, dict]:
+    """The actor of `encoder_name` (a trained policy, `blind`, or `expert`) and its check result."""
+    if encoder_name == EXPERT:
+        return ExpertActor(), {}
+    suite = params.evaluate.suite
+    bundle = load_checkpoint(policy or policy_dir(suite, encoder_name, seed) / "policy")
+    runner = PolicyRunner(bundle, aggregate=params.evaluate.aggregate)
+    if encoder_name == BLIND:
+        return PolicyActor(runner, None, demos.cameras), {}
+    if encoder_name not in params.encoders:
+        raise ValueError(f"encoder {encoder_name!r} is not under `encoders:`; known: {sorted(params.encoders)}")
+    encoder = build_encoder(encoder_name, params.encoders[encoder_name])
+    attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
+             "weights_sha256": encoder.weights_sha256}  # fmt: skip
+    bundle.check_features(attrs)
+    features = FeatureStore(Path("data/features") / suite / f"{encoder_name}.zarr") if policy is None else None
+    check = {}
+    if features is not None:
+        worst = check_online_features(encoder, demos, features, params.evaluate.check_frames)
+        if worst > 5e-2:
+            raise RuntimeError(f"online features differ from the stored ones by {worst:.3g}: the rollout "
+                               "encoder does not see what the encode stage saw")  # fmt: skip
+        check = {"online_vs_stored_max_abs": worst}
+    return PolicyActor(runner, encoder, demos.cameras), check
+
+
+def evaluate(
+    params: Params, encoder_name: str, seed: int, out: Path, demos_path: Path | None = None,
+    policy: Path | None = None, overwrite: bool = False, progress: bool = True,
+) -> dict[str, Any]:
+    """Roll out the policy of (`encoder_name`, `seed`) under every configured condition."""
+    cfg = params.evaluate
+    if (out / "summary.json").exists() and not overwrite:
+        raise FileExistsError(f"{out} already holds an evaluation; pass --overwrite to replace it")
+    demos = DemoStore(demos_path or Path("data/demos") / cfg.suite)
+    actor, check = build_actor(params, encoder_name, seed, demos, policy)
+    settings = demo_settings(demos)
+    instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
+    rows, timings = [], {}
+    for condition in cfg.conditions:
+        hosts = start_hosts(cfg.workers, condition, "train" if condition == "id" else "eval", settings)
+        try:
+            started = time.perf_counter()
+            episodes, videos, times = run_rollouts(
+                hosts, jobs_for(demos.tasks, cfg), actor, instructions, cfg.horizon, condition,
+                cfg.videos_per_condition, demos.cameras[0], progress,
+            )  # fmt: skip
+        finally:
+            for host in hosts:
+                host.close()
+        timings[condition] = {**times, "total": time.perf_counter() - started,
+                              "steps": int(sum(e.steps for e in episodes))}  # fmt: skip
+        rows += [asdict(e) for e in episodes]
+        for episode, clip in videos:
+            write_video(out / "videos" / f"{condition}-{episode.task}-{episode.index}.mp4", clip)
+    out.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pylist([{**r, "encoder": encoder_name, "policy_seed": seed} for r in rows]),
+                   out / "episodes.parquet")  # fmt: skip
+    summary = {"encoder": encoder_name, "seed": seed, "conditions": summarize(rows),
+               "timings": timings, "check": check}  # fmt: skip
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

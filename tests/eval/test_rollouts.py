@@ -1,0 +1,96 @@
+"""Rollouts through the real loop: the expert's known success, a trained tiny policy, refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.config import EvalConfig, Params, TrainConfig
+from pipeline.demos.reader import DemoStore
+from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.eval.evaluate import EXPERT, check_online_features, demo_settings, evaluate, jobs_for
+from pipeline.eval.rollout import ExpertActor, run_rollouts
+from pipeline.eval.workers import start_hosts
+from pipeline.features.encode import encode_store
+from pipeline.features.reader import FeatureStore
+from pipeline.policies.fit import fit_policy
+
+EVAL = EvalConfig(conditions=("id", "lighting"), episodes_per_task=2, horizon=150, workers=0,
+                  videos_per_condition=1, check_frames=3)  # fmt: skip
+OPTIONS = EncoderOptions(image_size=64)
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_expert_through_the_loop_succeeds(tiny_store, workers):
+    demos = DemoStore(tiny_store)
+    hosts = start_hosts(workers, "distractors-easy", "eval", demo_settings(demos))
+    try:
+        jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
+        episodes, videos, timings = run_rollouts(hosts, jobs, ExpertActor(), demos.attrs["instructions"],
+                                                 150, "distractors-easy", videos=1,
+                                                 video_camera="corner2", progress=False)  # fmt: skip
+    finally:
+        for host in hosts:
+            host.close()
+    assert [e.success for e in episodes] == [True] * 4  # the experts solve both tasks every time
+    assert all(e.steps < 150 for e in episodes) and len({e.seed for e in episodes}) == 4
+    assert not {e.seed for e in episodes} & set(demos.episodes["seed"].tolist())
+    assert len(videos) == 1 and videos[0][1].shape[1:] == (48, 64, 3)
+    assert timings["env"] > 0
+
+
+def test_expert_evaluation_writes_tables(tiny_store, tmp_path):
+    params = Params(evaluate=EVAL)
+    summary = evaluate(params, EXPERT, 0, tmp_path / "e", tiny_store, progress=False)
+    assert summary["conditions"]["id"]["success"] == 1.0
+    assert summary["conditions"]["lighting"]["success"] == 1.0
+    table = pq.read_table(tmp_path / "e" / "episodes.parquet").to_pylist()
+    assert len(table) == 8 and {r["condition"] for r in table} == {"id", "lighting"}
+    assert {"task", "condition", "seed", "success", "steps", "seconds"} <= set(table[0])
+    assert len(list((tmp_path / "e" / "videos").glob("*.mp4"))) == 2
+    assert json.loads((tmp_path / "e" / "summary.json").read_text())["encoder"] == "expert"
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        evaluate(params, EXPERT, 0, tmp_path / "e", tiny_store, progress=False)
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_store, tmp_path_factory):
+    root = tmp_path_factory.mktemp("trained")
+    encoder = build_encoder("efficientnet_lite0", OPTIONS)
+    encode_store(DemoStore(tiny_store), encoder, OPTIONS, root / "f.zarr", progress=False)
+    train = TrainConfig(steps=20, batch_size=16, width=32, layers=1, heads=2, head_hidden=32,
+                        eval_every=10, checkpoint_every=10, history=2, chunk=4)  # fmt: skip
+    params = Params(encoders={"efficientnet_lite0": OPTIONS}, train=train, evaluate=EVAL)
+    fit_policy(params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", root / "p", progress=False)
+    return params, root
+
+
+def test_trained_policy_rolls_out_on_two_tasks_and_two_conditions(tiny_store, trained, tmp_path):
+    params, root = trained
+    params = dataclasses.replace(params, evaluate=dataclasses.replace(EVAL, horizon=40, workers=2))
+    summary = evaluate(params, "efficientnet_lite0", 0, tmp_path / "e", tiny_store, root / "p" / "policy",
+                       progress=False)  # fmt: skip
+    assert set(summary["conditions"]) == {"id", "lighting"}
+    for entry in summary["conditions"].values():
+        assert entry["episodes"] == 4 and 0.0 <= entry["success"] <= 1.0
+        assert set(entry["per_task"]) == {"button-press", "drawer-open"}
+    assert summary["timings"]["id"]["encode"] > 0 and summary["timings"]["id"]["policy"] > 0
+
+
+def test_online_features_equal_stored(tiny_store, trained):
+    _, root = trained
+    encoder = build_encoder("efficientnet_lite0", OPTIONS)
+    worst = check_online_features(encoder, DemoStore(tiny_store), FeatureStore(root / "f.zarr"), 3)
+    assert worst < 2e-2
+
+
+def test_missing_checkpoint_and_encoder_mismatch(tiny_store, trained, tmp_path):
+    params, root = trained
+    with pytest.raises(FileNotFoundError, match="not a policy checkpoint"):
+        evaluate(params, "efficientnet_lite0", 0, tmp_path / "x", tiny_store, tmp_path / "none", progress=False)
+    other = dataclasses.replace(params, encoders={"efficientnet_lite0": EncoderOptions(image_size=64, random_init=True)})
+    with pytest.raises(ValueError, match="weights_sha256="):
+        evaluate(other, "efficientnet_lite0", 0, tmp_path / "y", tiny_store, root / "p" / "policy", progress=False)
