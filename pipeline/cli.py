@@ -182,6 +182,26 @@ def evaluate(
 
 
 @app.command()
+@clear_errors
+def gallery(
+    out: Annotated[Path, typer.Option(help="The PNG to write.")] = Path("gallery.png"),
+    tasks: Annotated[str, typer.Option(help="Comma-separated tasks (rows).")] = "button-press,drawer-open,hammer",
+    conditions: Annotated[str, typer.Option(help="Comma-separated conditions (columns); all when empty.")] = "",
+    camera: Annotated[str, typer.Option(help="The camera to show.")] = "corner2",
+    size: Annotated[int, typer.Option(min=16, help="Image size in pixels.")] = 160,
+    pool: Annotated[str, typer.Option(help="Value pool: train or eval.")] = "eval",
+) -> None:
+    """A PNG grid of tasks x visual conditions, as the first frame of an episode under each."""
+    from pipeline.envs.base import RenderSettings
+    from pipeline.envs.conditions import CONDITIONS
+    from pipeline.report.gallery import condition_gallery
+
+    names = [c for c in conditions.split(",") if c] or list(CONDITIONS.names())
+    settings = RenderSettings((camera,), size, size, "fast")
+    typer.echo(condition_gallery(tasks.split(","), names, settings, camera, out, pool))
+
+
+@app.command()
 def conditions() -> None:
     """List the visual conditions of the generalization suite."""
     from pipeline.envs.conditions import CONDITIONS
