@@ -155,3 +155,20 @@ stages:
       - data/eval/${evaluate.suite}/blind/${item.seed}
     metrics:
       - data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json
+
+  report:
+    cmd: >-
+      python stages/report.py --evals data/eval/${evaluate.suite} --out data/report
+      --metrics data/metrics/report.json
+    deps:
+      - stages/report.py
+      - pipeline/cli.py
+      - pipeline/report
+      - data/eval/${evaluate.suite}
+    params:
+      - evaluate.conditions
+      - render
+    outs:
+      - data/report
+    metrics:
+      - data/metrics/report.json

@@ -202,6 +202,34 @@ def gallery(
 
 
 @app.command()
+@clear_errors
+def report(
+    params: ParamsOption = Path("params.yaml"),
+    evals: Annotated[Path | None, typer.Option(help="Evaluations [default: data/eval/<suite>].")] = None,
+    out: Annotated[Path, typer.Option(help="Report folder.")] = Path("data/report"),
+    slot_galleries: Annotated[Path, typer.Option(help="Folder searched for slot mask galleries (*/gallery.png).")] = Path("data/models/slots"),
+    metrics: Annotated[Path | None, typer.Option(help="Where to write the headline metrics JSON.")] = None,
+) -> None:
+    """Tables in the paper's layout, bar charts and galleries, as Markdown and offline HTML."""
+    from pipeline.config import load_params
+    from pipeline.envs.base import RenderSettings
+    from pipeline.report.build import build_report
+    from pipeline.report.gallery import condition_gallery
+
+    cfg = load_params(params)
+    suite = cfg.evaluate.suite
+    render = cfg.render[suite]
+    out.mkdir(parents=True, exist_ok=True)
+    camera = render.cameras[0]
+    settings = RenderSettings((camera,), 128, 128, "fast")
+    gallery = condition_gallery(render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png")
+    images = [gallery, *sorted(slot_galleries.glob("*/gallery.png"))]
+    result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}")
+    typer.echo(f"report -> {out / 'report.html'}")
+    write_metrics(metrics, result)
+
+
+@app.command()
 def conditions() -> None:
     """List the visual conditions of the generalization suite."""
     from pipeline.envs.conditions import CONDITIONS

@@ -1,8 +1,8 @@
 """DVC stage `encode@<encoder>`: one frozen encoder over the demo store into a feature store."""
 
-import typer
+import sys
 
-from pipeline.cli import encode
+from pipeline.cli import app
 
 if __name__ == "__main__":
-    typer.run(encode)
+    app(["encode", *sys.argv[1:]], prog_name="stages/encode.py")

@@ -1,8 +1,8 @@
 """DVC stage `evaluate@<encoder>-<seed>`: live rollouts of a trained policy under every condition."""
 
-import typer
+import sys
 
-from pipeline.cli import evaluate
+from pipeline.cli import app
 
 if __name__ == "__main__":
-    typer.run(evaluate)
+    app(["evaluate", *sys.argv[1:]], prog_name="stages/evaluate.py")

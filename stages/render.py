@@ -1,8 +1,8 @@
 """DVC stage `render@<suite>`: scripted-expert demonstrations into data/demos/<suite>."""
 
-import typer
+import sys
 
-from pipeline.cli import render
+from pipeline.cli import app
 
 if __name__ == "__main__":
-    typer.run(render)
+    app(["render", *sys.argv[1:]], prog_name="stages/render.py")

@@ -1,8 +1,8 @@
 """DVC stage `train@<encoder>-<seed>`: a BAKU-style policy from cached features."""
 
-import typer
+import sys
 
-from pipeline.cli import train
+from pipeline.cli import app
 
 if __name__ == "__main__":
-    typer.run(train)
+    app(["train", *sys.argv[1:]], prog_name="stages/train.py")

@@ -79,6 +79,8 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'evaluate@efficientnet_lite0-0'" in first
     assert "Running stage 'evaluate_blind@0'" in first
     assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
+    assert "Running stage 'report'" in first
+    assert (repo / "data/report/report.html").is_file()
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"

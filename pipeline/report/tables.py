@@ -1,0 +1,89 @@
+"""Tables in the paper's layout, from the evaluate stage's summaries.
+
+Generalization columns: Distractors (the mean of the distractor conditions), Textures, Lighting,
+Overall (the mean of the shifted conditions) and ID (in distribution); mean +/- std over seeds.
+A summary is the `summary.json` the evaluate stage writes for one (encoder, seed).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ID = "id"
+COLUMNS = ("Distractors", "Textures", "Lighting", "Overall", "ID")
+
+
+def load_summaries(root: Path) -> dict[str, list[dict[str, Any]]]:
+    """encoder -> its per-seed summaries, from `<root>/<encoder>/<seed>/summary.json`."""
+    found: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for path in sorted(root.glob("*/*/summary.json")):
+        summary = json.loads(path.read_text())
+        summary["path"] = str(path.parent)
+        found[summary["encoder"]].append(summary)
+    return dict(found)
+
+
+def column_of(condition: str) -> str:
+    """The table column a condition belongs to."""
+    if condition == ID:
+        return "ID"
+    if condition.startswith("distractors"):
+        return "Distractors"
+    return {"textures": "Textures", "lighting": "Lighting"}.get(condition, condition.title())
+
+
+def seed_scores(summary: dict[str, Any]) -> dict[str, float]:
+    """One seed's success per column."""
+    groups: dict[str, list[float]] = defaultdict(list)
+    for condition, entry in summary["conditions"].items():
+        groups[column_of(condition)].append(entry["success"])
+    scores = {column: float(np.mean(values)) for column, values in groups.items()}
+    shifted = [scores[c] for c in ("Distractors", "Textures", "Lighting") if c in scores]
+    if shifted:
+        scores["Overall"] = float(np.mean(shifted))
+    return scores
+
+
+def generalization_table(summaries: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, tuple[float, float]]]:
+    """encoder -> column -> (mean, std over seeds)."""
+    table = {}
+    for encoder, runs in summaries.items():
+        per_seed = [seed_scores(s) for s in runs]
+        table[encoder] = {
+            column: (float(np.mean([s[column] for s in per_seed])), float(np.std([s[column] for s in per_seed])))
+            for column in COLUMNS if all(column in s for s in per_seed)
+        }  # fmt: skip
+    return table
+
+
+def per_task_table(summaries: dict[str, list[dict[str, Any]]], condition: str = ID) -> dict[str, dict[str, tuple[float, float]]]:
+    """encoder -> task -> (mean, std over seeds) under `condition`."""
+    table = {}
+    for encoder, runs in summaries.items():
+        tasks: dict[str, list[float]] = defaultdict(list)
+        for s in runs:
+            for task, value in s["conditions"].get(condition, {}).get("per_task", {}).items():
+                tasks[task].append(value)
+        table[encoder] = {t: (float(np.mean(v)), float(np.std(v))) for t, v in sorted(tasks.items())}
+    return table
+
+
+def markdown(table: dict[str, dict[str, tuple[float, float]]], columns: list[str], first: str = "encoder") -> str:
+    """A Markdown table of mean +/- std cells (the best mean of each column in bold)."""
+    best = {c: max((row[c][0] for row in table.values() if c in row), default=None) for c in columns}
+    lines = [f"| {first} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for name, row in table.items():
+        cells = []
+        for c in columns:
+            if c not in row:
+                cells.append("")
+                continue
+            text = f"{row[c][0]:.2f} ± {row[c][1]:.2f}"
+            cells.append(f"**{text}**" if row[c][0] == best[c] else text)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,54 @@
+"""Report tables on hand-made summaries, and the report files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pipeline.report.build import build_report
+from pipeline.report.tables import generalization_table, markdown, per_task_table, seed_scores
+
+
+def summary(encoder, seed, ids, easy, hard, tex, light):
+    def entry(v):
+        return {"success": v, "per_task": {"a": v, "b": v}, "episodes": 4, "ci95": [0, 1]}
+
+    return {"encoder": encoder, "seed": seed, "conditions": {
+        "id": entry(ids), "distractors-easy": entry(easy), "distractors-hard": entry(hard),
+        "textures": entry(tex), "lighting": entry(light)}}  # fmt: skip
+
+
+def test_columns_follow_the_paper():
+    scores = seed_scores(summary("x", 0, 1.0, 0.8, 0.4, 0.5, 0.9))
+    assert scores["Distractors"] == pytest.approx(0.6)
+    assert scores["Overall"] == pytest.approx((0.6 + 0.5 + 0.9) / 3)
+    assert scores["ID"] == 1.0
+
+
+def test_mean_and_std_over_seeds_and_markdown():
+    runs = {"slots": [summary("slots", 0, 1.0, 1, 1, 1, 1), summary("slots", 1, 0.5, 1, 1, 1, 1)],
+            "blind": [summary("blind", 0, 0.2, 0, 0, 0, 0)]}  # fmt: skip
+    table = generalization_table(runs)
+    assert table["slots"]["ID"] == pytest.approx((0.75, 0.25))
+    md = markdown(table, ["ID"])
+    assert "**0.75 ± 0.25**" in md and "0.20 ± 0.00" in md
+    assert per_task_table(runs)["blind"]["a"] == (0.2, 0.0)
+
+
+def test_report_files(tmp_path):
+    root = tmp_path / "eval"
+    for encoder, seed, v in [("global", 0, 1.0), ("global", 1, 0.9), ("blind", 0, 0.4)]:
+        folder = root / encoder / str(seed)
+        folder.mkdir(parents=True)
+        (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
+    metrics = build_report(root, tmp_path / "report", [], "test")
+    assert metrics["global"]["ID"] == pytest.approx(0.95)
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<table>" in html and "://" not in html
+    assert "| global |" in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_no_evaluations_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="run the evaluate stages"):
+        build_report(tmp_path, tmp_path / "r", [], "x")
