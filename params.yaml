@@ -19,9 +19,9 @@ render:
 # Every encoder the pipeline runs (one encode stage each), by registered name (`manirep encoders`).
 encoders:
   efficientnet_lite0:
-    image_size: 128
+    image_size: 96
   efficientnet_lite0_dense:
-    image_size: 128
+    image_size: 96    # a 6x6 grid of 112-d cells
 
 encode:
   suite: metaworld
@@ -42,8 +42,8 @@ train:
   heads: 4
   head_hidden: 256
   dropout: 0.1
-  steps: 1500
-  batch_size: 64
+  steps: 1000
+  batch_size: 32
   lr: 0.0003
   weight_decay: 0.01
   warmup_steps: 100
@@ -56,8 +56,8 @@ train:
 evaluate:
   suite: metaworld
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
-  episodes_per_task: 10
-  horizon: 300
+  episodes_per_task: 5
+  horizon: 250
   workers: 2
   videos_per_condition: 1
   seed: 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -49,21 +50,38 @@ class BakuConfig:
         return asdict(self)
 
 
+class CausalSelfAttention(nn.Module):
+    """Multi-head self-attention where token i sees tokens 0..i only (minGPT)."""
+
+    def __init__(self, width: int, heads: int, dropout: float) -> None:
+        super().__init__()
+        self.heads, self.dropout = heads, dropout
+        self.qkv = nn.Linear(width, 3 * width)
+        self.proj = nn.Linear(width, width)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, length, w = x.shape
+        q, k, v = self.qkv(x).view(b, length, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
+        y = F.scaled_dot_product_attention(
+            q, k, v, is_causal=True, dropout_p=self.dropout if self.training else 0.0
+        )  # (B, heads, L, W / heads)
+        return self.proj(y.transpose(1, 2).reshape(b, length, w))
+
+
 class Block(nn.Module):
     """Pre-norm transformer block with causal self-attention (minGPT)."""
 
     def __init__(self, width: int, heads: int, dropout: float) -> None:
         super().__init__()
         self.norm1 = nn.LayerNorm(width)
-        self.attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.attn = CausalSelfAttention(width, heads, dropout)
         self.norm2 = nn.LayerNorm(width)
         self.mlp = nn.Sequential(
             nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width), nn.Dropout(dropout)
         )
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        h = self.norm1(x)
-        x = x + self.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x + self.attn(self.norm1(x))
         return x + self.mlp(self.norm2(x))
 
 
@@ -87,8 +105,6 @@ class BakuPolicy(nn.Module):
             nn.Linear(cfg.head_hidden, cfg.head_hidden), nn.GELU(),
             nn.Linear(cfg.head_hidden, cfg.chunk * cfg.action_dim),
         )  # fmt: skip
-        causal = torch.triu(torch.ones(cfg.length, cfg.length, dtype=torch.bool), diagonal=1)
-        self.register_buffer("causal", causal, persistent=False)
         nn.init.normal_(self.position, std=0.02)
         nn.init.normal_(self.action_token, std=0.02)
 
@@ -109,7 +125,7 @@ class BakuPolicy(nn.Module):
         """Predicted chunks at every step: (B, H, C, A) normalised actions."""
         x = self.sequence(tokens, proprio, task)
         for block in self.blocks:
-            x = block(x, self.causal)
+            x = block(x)
         x = self.norm(x)
         action_at = 1 + torch.arange(self.cfg.history, device=x.device) * self.cfg.step_tokens
         action_at = action_at + self.cfg.step_tokens - 1
