@@ -126,7 +126,6 @@ stages:
       - data/models/policy/${evaluate.suite}/${item.encoder}/${item.seed}/policy
     params:
       - evaluate
-      - encoders.${item.encoder}
     outs:
       - data/eval/${evaluate.suite}/${item.encoder}/${item.seed}
     metrics:
@@ -172,3 +171,55 @@ stages:
       - data/report
     metrics:
       - data/metrics/report.json
+
+  pretrain:
+    foreach: ${pretrain}
+    do:
+      cmd: >-
+        python stages/pretrain.py --name ${key} --demos data/demos/${encode.suite}
+        --out data/models/slots/${key} --metrics data/metrics/pretrain/${key}.json
+        --cache data/cache/slots --no-progress
+      deps:
+        - stages/pretrain.py
+        - pipeline/slots
+        - pipeline/config.py
+        - pipeline/encoders/families/efficientnet_lite0.py
+        - pipeline/encoders/families/dinov2.py
+        - pipeline/encoders/families/slots.py
+        - pipeline/encoders/preprocess.py
+        - pipeline/encoders/torch_encoder.py
+        - pipeline/encoders/weights.py
+        - pipeline/demos/reader.py
+        - data/demos/${encode.suite}
+      params:
+        - pretrain.${key}
+      outs:
+        - data/models/slots/${key}
+      metrics:
+        - data/metrics/pretrain/${key}.json
+
+  encode_slots:
+    foreach: ${pretrain}
+    do:
+      cmd: >-
+        python stages/encode.py --encoder ${key} --demos data/demos/${encode.suite}
+        --out data/features/${encode.suite}/${key}.zarr
+        --metrics data/metrics/encode/${encode.suite}/${key}.json
+      deps:
+        - stages/encode.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/storage.py
+        - pipeline/encoders
+        - pipeline/features
+        - pipeline/slots
+        - pipeline/demos/reader.py
+        - pipeline/demos/writer.py
+        - data/demos/${encode.suite}
+        - data/models/slots/${key}
+      params:
+        - encode
+      outs:
+        - data/features/${encode.suite}/${key}.zarr
+      metrics:
+        - data/metrics/encode/${encode.suite}/${key}.json

@@ -97,7 +97,7 @@ def scenes_for(suite: str, cfg: Any) -> Any:
 @app.command()
 @clear_errors
 def encode(
-    encoder: Annotated[str, typer.Option(help="A name under `encoders:` in the params file.")],
+    encoder: Annotated[str, typer.Option(help="A name under `encoders:` or `pretrain:` in the params file.")],
     params: ParamsOption = Path("params.yaml"),
     demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<encode.suite>].")] = None,
     out: Annotated[
@@ -109,21 +109,17 @@ def encode(
 ) -> None:
     """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
     from pipeline.config import load_params
-    from pipeline.encoders.base import ENCODERS, build_encoder
-    from pipeline.features.encode import encode_store
     from pipeline.demos.reader import DemoStore
+    from pipeline.encoders.base import build_encoder
+    from pipeline.features.encode import encode_store
 
     cfg = load_params(params)
-    if encoder not in cfg.encoders:
-        raise ValueError(f"{params} lists no encoder {encoder!r} under `encoders:`; it has {sorted(cfg.encoders)}")
-    import pipeline.encoders.families  # noqa: F401
-
-    ENCODERS.get(encoder)
+    family, options = cfg.encoder_options(encoder)
     suite = cfg.encode.suite
     store = DemoStore(demos or Path("data/demos") / suite)
-    built = build_encoder(encoder, cfg.encoders[encoder])
+    built = build_encoder(family, options)
     out = out or Path("data/features") / suite / f"{encoder}.zarr"
-    summary = encode_store(store, built, cfg.encoders[encoder], out, cfg.encode.batch_size,
+    summary = encode_store(store, built, options, out, cfg.encode.batch_size,
                            cfg.encode.threads, overwrite, progress)  # fmt: skip
     typer.echo(f"{encoder} ({built.kind}, tokens {built.token_shape}): {summary.frames} frames "
                f"at {summary.as_dict()['frames_per_second']} frames/s -> {out}")  # fmt: skip
@@ -230,6 +226,27 @@ def report(
 
 
 @app.command()
+@clear_errors
+def profile(
+    name: Annotated[str, typer.Argument(help="A packaged profile: tiny or paper.")],
+    out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
+    force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,
+) -> None:
+    """Write a packaged parameter profile (checked) as the params file."""
+    import shutil
+
+    from pipeline.config import load_params
+    from pipeline.profiles import profile_path
+
+    source = profile_path(name)
+    load_params(source)
+    if out.exists() and not force:
+        raise FileExistsError(f"{out} exists; pass --force to replace it (commit it first to keep it)")
+    shutil.copyfile(source, out)
+    typer.echo(f"{name} profile -> {out}")
+
+
+@app.command()
 def conditions() -> None:
     """List the visual conditions of the generalization suite."""
     from pipeline.envs.conditions import CONDITIONS
@@ -294,6 +311,15 @@ def tasks(suite: Annotated[str, typer.Option(help="A registered suite.")] = "met
     found = SUITES.get(suite)
     typer.echo("tasks: " + " ".join(found.tasks()))
     typer.echo("cameras: " + " ".join(found.cameras))
+
+
+def _mount_pretrain() -> None:
+    from pipeline.slots.cli import pretrain as _pretrain
+
+    app.command("pretrain")(_pretrain)
+
+
+_mount_pretrain()
 
 
 def main() -> None:

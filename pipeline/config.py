@@ -15,6 +15,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 import yaml
 
 from pipeline.encoders.base import EncoderOptions
+from pipeline.slots.config import PretrainConfig
 
 C = TypeVar("C")
 
@@ -334,11 +335,32 @@ class Params:
     """The encoders x seeds the pipeline trains and evaluates."""
     evaluate: EvalConfig = dataclasses.field(default_factory=EvalConfig)
     """Settings of the evaluate stages."""
+    pretrain: dict[str, PretrainConfig] = dataclasses.field(default_factory=dict)
+    """Slot models to pretrain on robot video (`manirep pretrain --name <key>`)."""
 
     def __post_init__(self) -> None:
-        unknown = [e for e in self.sweep.encoders if e not in self.encoders]
+        both = set(self.encoders) & set(self.pretrain)
+        if both:
+            raise ValueError(f"{sorted(both)} are both under `encoders:` and `pretrain:`; rename one")
+        unknown = [e for e in self.sweep.encoders if e not in self.encoders and e not in self.pretrain]
         if unknown:
-            raise ValueError(f"sweep.encoders {unknown} are not under `encoders:` ({sorted(self.encoders)})")
+            raise ValueError(
+                f"sweep.encoders {unknown} are neither under `encoders:` ({sorted(self.encoders)}) "
+                f"nor under `pretrain:` ({sorted(self.pretrain)})"
+            )
+
+    def encoder_options(self, name: str) -> tuple[str, EncoderOptions]:
+        """The registered encoder and its options for `name`: an entry of `encoders:`, or a slot
+        model of `pretrain:` read from its checkpoint folder data/models/slots/<name>."""
+        if name in self.encoders:
+            return name, self.encoders[name]
+        if name in self.pretrain:
+            checkpoint = str(Path("data/models/slots") / name)
+            return self.pretrain[name].model, EncoderOptions(extra={"checkpoint": checkpoint})
+        raise ValueError(
+            f"no encoder {name!r}: it is neither under `encoders:` ({sorted(self.encoders)}) nor "
+            f"under `pretrain:` ({sorted(self.pretrain)})"
+        )
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:

@@ -1,8 +1,8 @@
 """DVC stage `pretrain@<name>`: fit one slot model on cached backbone features of robot video."""
 
-import typer
+import sys
 
-from pipeline.slots.cli import pretrain
+from pipeline.cli import app
 
 if __name__ == "__main__":
-    typer.run(pretrain)
+    app(["pretrain", *sys.argv[1:]], prog_name="stages/pretrain.py")

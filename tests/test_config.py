@@ -9,6 +9,24 @@ from pipeline.config import ConfigError, Params, RenderConfig, from_mapping, loa
 from tests.conftest import REPO
 
 
+@pytest.mark.parametrize("name", ["tiny", "paper"])
+def test_packaged_profiles_load(name):
+    from pipeline.profiles import profile_path
+
+    params = load_params(profile_path(name))
+    assert params.sweep.encoders
+    assert set(params.sweep.encoders) <= set(params.encoders) | set(params.pretrain)
+
+
+def test_every_configured_encoder_is_registered():
+    import pipeline.encoders.families  # noqa: F401
+    from pipeline.encoders.base import ENCODERS
+    from pipeline.profiles import profile_path
+
+    for path in (REPO / "params.yaml", profile_path("paper"), profile_path("tiny")):
+        assert set(load_params(path).encoders) <= set(ENCODERS.names()), path
+
+
 def test_repo_params_load():
     params = load_params(REPO / "params.yaml")
     assert "metaworld" in params.render

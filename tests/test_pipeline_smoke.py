@@ -12,27 +12,10 @@ from pathlib import Path
 import pytest
 import yaml
 
+from pipeline.profiles import profile_path
 from tests.conftest import REPO
 
-TINY = {
-    "render": {
-        "metaworld": {
-            "tasks": ["button-press"],
-            "demos_per_task": 1,
-            "cameras": ["corner2"],
-            "resolution": [32, 32],
-            "chunk_frames": 16,
-            "shard_frames": 64,
-        }
-    },
-    "encoders": {"efficientnet_lite0": {"image_size": 32}},
-    "encode": {"suite": "metaworld", "batch_size": 16},
-    "sweep": {"encoders": ["efficientnet_lite0"], "seeds": [0]},
-    "train": {"suite": "metaworld", "steps": 5, "batch_size": 8, "width": 32, "layers": 1, "heads": 2, "head_hidden": 32,
-              "history": 2, "chunk": 4, "eval_every": 5, "checkpoint_every": 5, "val_fraction": 0.0},
-    "evaluate": {"suite": "metaworld", "conditions": ["id"], "episodes_per_task": 1, "horizon": 10,
-                 "workers": 0, "videos_per_condition": 0, "check_frames": 2},
-}
+TINY = yaml.safe_load(profile_path("tiny").read_text())
 
 
 def run(args: list[str], cwd: Path) -> str:
@@ -79,6 +62,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'evaluate@efficientnet_lite0-0'" in first
     assert "Running stage 'evaluate_blind@0'" in first
     assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
+    assert "Running stage 'pretrain@dinosaur'" in first
+    assert "Running stage 'encode_slots@dinosaur'" in first
+    assert "Running stage 'evaluate@dinosaur-0'" in first
     assert "Running stage 'report'" in first
     assert (repo / "data/report/report.html").is_file()
 
@@ -109,3 +95,5 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'render@metaworld'" not in fourth, "an encoder option must not rerender"
     assert "Running stage 'train@efficientnet_lite0-0'" in fourth
     assert "Running stage 'train_blind@0'" not in fourth, "an encoder option must not retrain blind"
+    assert "Running stage 'pretrain@dinosaur'" not in fourth
+    assert "Running stage 'train@dinosaur-0'" not in fourth, "another encoder's chain must not rerun"

@@ -80,9 +80,8 @@ def build_actor(params: Params, encoder_name: str, seed: int, demos: DemoStore, 
     runner = PolicyRunner(bundle, aggregate=params.evaluate.aggregate)
     if encoder_name == BLIND:
         return PolicyActor(runner, None, demos.cameras), {}
-    if encoder_name not in params.encoders:
-        raise ValueError(f"encoder {encoder_name!r} is not under `encoders:`; known: {sorted(params.encoders)}")
-    encoder = build_encoder(encoder_name, params.encoders[encoder_name])
+    family, options = params.encoder_options(encoder_name)
+    encoder = build_encoder(family, options)
     attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
              "weights_sha256": encoder.weights_sha256}  # fmt: skip
     bundle.check_features(attrs)

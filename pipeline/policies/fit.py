@@ -40,15 +40,14 @@ def fit_policy(
 ) -> dict[str, Any]:
     """Train the policy of (`encoder`, `seed`) as the `train` section says; returns its metrics."""
     t = cfg.train
-    if encoder != BLIND and encoder not in cfg.encoders:
-        raise ValueError(f"encoder {encoder!r} is not under `encoders:`; known: {sorted(cfg.encoders)} or {BLIND!r}")
+    family = BLIND if encoder == BLIND else cfg.encoder_options(encoder)[0]
     if t.threads:
         torch.set_num_threads(t.threads)
     store = DemoStore(demos or Path("data/demos") / t.suite)
     feature_store = None
     if encoder != BLIND:
         feature_store = FeatureStore(features or Path("data/features") / t.suite / f"{encoder}.zarr",
-                                     expect_encoder={"name": encoder}, expect_source=store.fingerprint)  # fmt: skip
+                                     expect_encoder={"name": family}, expect_source=store.fingerprint)  # fmt: skip
     data = load_policy_data(store, feature_store)
     out = out or policy_dir(t.suite, encoder, seed)
     if overwrite and out.exists():

@@ -24,20 +24,32 @@ FORMAT = "manirep.slots/1"
 def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur | Videosaur:
     """The slot model `cfg.model` over (N = n_patches, D = feat_dim) features, randomly initialised."""
     common = dict(
-        feat_dim=feat_dim, n_patches=n_patches, n_slots=cfg.n_slots, slot_dim=cfg.slot_dim, iters=cfg.iters,
-        init=cfg.init, straight_through=cfg.straight_through, proj_dim=cfg.feature_dim,
+        feat_dim=feat_dim,
+        n_patches=n_patches,
+        n_slots=cfg.n_slots,
+        slot_dim=cfg.slot_dim,
+        iters=cfg.iters,
+        init=cfg.init,
+        straight_through=cfg.straight_through,
+        proj_dim=cfg.feature_dim,
         decoder_hidden=cfg.decoder_hidden,
-    )  # fmt: skip
+    )
     if cfg.model == "dinosaur":
         return Dinosaur(**common, decoder_layers=cfg.decoder_layers)
     return Videosaur(
-        **common, allocator_layers=cfg.allocator_layers, predictor_layers=cfg.predictor_layers,
-        predictor_hidden=cfg.predictor_hidden, predictor_heads=cfg.predictor_heads,
-        sim_temperature=cfg.sim_temperature, featrec_weight=cfg.featrec_weight,
-    )  # fmt: skip
+        **common,
+        allocator_layers=cfg.allocator_layers,
+        predictor_layers=cfg.predictor_layers,
+        predictor_hidden=cfg.predictor_hidden,
+        predictor_heads=cfg.predictor_heads,
+        sim_temperature=cfg.sim_temperature,
+        featrec_weight=cfg.featrec_weight,
+    )
 
 
-def save_checkpoint(model: nn.Module, cfg: PretrainConfig, backbone: dict[str, Any], folder: Path) -> Path:
+def save_checkpoint(
+    model: nn.Module, cfg: PretrainConfig, backbone: dict[str, Any], folder: Path
+) -> Path:
     """Write `model.safetensors` and `config.json` into `folder`; returns the weights path."""
     from safetensors.torch import save_file
 
@@ -46,8 +58,13 @@ def save_checkpoint(model: nn.Module, cfg: PretrainConfig, backbone: dict[str, A
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().float().contiguous() for k, v in model.state_dict().items()}
     save_file(state, str(folder / WEIGHTS), metadata={"format": FORMAT})
-    meta = {"format": FORMAT, "pretrain": to_mapping(cfg), "feat_dim": model.feat_dim,
-            "n_patches": model.n_patches, "backbone": backbone}  # fmt: skip
+    meta = {
+        "format": FORMAT,
+        "pretrain": to_mapping(cfg),
+        "feat_dim": model.feat_dim,
+        "n_patches": model.n_patches,
+        "backbone": backbone,
+    }
     (folder / CONFIG).write_text(json.dumps(meta, indent=2) + "\n")
     return folder / WEIGHTS
 
@@ -56,14 +73,18 @@ def read_meta(folder: Path) -> dict[str, Any]:
     """The checkpoint's `config.json`; refuses other formats."""
     path = Path(folder) / CONFIG
     if not path.is_file():
-        raise FileNotFoundError(f"{folder} is not a slot checkpoint: no {CONFIG}; run `manirep pretrain`")
+        raise FileNotFoundError(
+            f"{folder} is not a slot checkpoint: no {CONFIG}; run `manirep pretrain`"
+        )
     meta = json.loads(path.read_text())
     if meta.get("format") != FORMAT:
         raise ValueError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
     return meta
 
 
-def load_checkpoint(folder: str | Path) -> tuple[Dinosaur | Videosaur, PretrainConfig, dict[str, Any]]:
+def load_checkpoint(
+    folder: str | Path,
+) -> tuple[Dinosaur | Videosaur, PretrainConfig, dict[str, Any]]:
     """Rebuild the model of a checkpoint folder (eval mode) with its config and metadata."""
     from safetensors.torch import load_file
 

@@ -9,8 +9,11 @@ from typing import Annotated, Any
 
 import typer
 
-app = typer.Typer(help="Object-centric slot models: pretraining on robot video.", no_args_is_help=True,
-                  pretty_exceptions_enable=False)  # fmt: skip
+app = typer.Typer(
+    help="Object-centric slot models: pretraining on robot video.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
 
 
 def pretrain_section(params: Path, name: str) -> Any:
@@ -27,11 +30,19 @@ def pretrain_section(params: Path, name: str) -> Any:
 @app.command()
 def pretrain(
     name: Annotated[str, typer.Option(help="A section under `pretrain:` in the params file.")],
-    params: Annotated[Path, typer.Option("--params", "-p", help="The params file to read.")] = Path("params.yaml"),
-    demos: Annotated[Path | None, typer.Option(help="Demo store used when the section lists no sources.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Checkpoint folder [default: data/models/slots/<name>].")] = None,
+    params: Annotated[Path, typer.Option("--params", "-p", help="The params file to read.")] = Path(
+        "params.yaml"
+    ),
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo store used when the section lists no sources.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Checkpoint folder [default: data/models/slots/<name>].")
+    ] = None,
     metrics: Annotated[Path | None, typer.Option(help="Where to write the metrics JSON.")] = None,
-    cache: Annotated[Path, typer.Option(help="Folder of backbone feature caches.")] = Path("data/cache/slots"),
+    cache: Annotated[Path, typer.Option(help="Folder of backbone feature caches.")] = Path(
+        "data/cache/slots"
+    ),
     progress: Annotated[bool, typer.Option(help="Show progress bars.")] = True,
 ) -> None:
     """Pretrain a slot model (DINOSAUR / VIDEOSAUR) on cached backbone features of robot video."""
@@ -43,13 +54,22 @@ def pretrain(
     try:
         cfg = pretrain_section(params, name)
         result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress)
-    except (ConfigError, UnknownNameError, StoreError, FileNotFoundError, ValueError, KeyError) as error:
+    except (
+        ConfigError,
+        UnknownNameError,
+        StoreError,
+        FileNotFoundError,
+        ValueError,
+        KeyError,
+    ) as error:
         typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         raise typer.Exit(code=2) from None
     learned, kmeans = result.get("learned", {}), result.get("kmeans", {})
-    typer.echo(f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "
-               f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} (k-means {kmeans.get('fg_ari')}), "
-               f"mBO {learned.get('mbo')} (k-means {kmeans.get('mbo')})")  # fmt: skip
+    typer.echo(
+        f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "
+        f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} (k-means {kmeans.get('fg_ari')}), "
+        f"mBO {learned.get('mbo')} (k-means {kmeans.get('mbo')})"
+    )
     if metrics is not None:
         metrics.parent.mkdir(parents=True, exist_ok=True)
         metrics.write_text(json.dumps(result, indent=2) + "\n")

@@ -67,9 +67,9 @@ class PretrainConfig:
     """BO-QSA: detach before the last iteration and add init - init.detach()."""
     feature_dim: int = 128
     """Width the input MLP projects backbone features to before grouping."""
-    decoder_hidden: int = 256
+    decoder_hidden: int = 128
     """MLP decoder hidden width (paper: 768, 3 layers) / SlotMixer width (paper: 512)."""
-    decoder_layers: int = 3
+    decoder_layers: int = 2
     """Hidden layers of the MLP decoder (paper: 3)."""
     predictor_layers: int = 1
     """VIDEOSAUR transformer predictor blocks (paper: 1)."""
@@ -97,6 +97,12 @@ class PretrainConfig:
     """Linear warm-up steps (paper: 2,500)."""
     steps: int = 3000
     """Optimiser steps; the rate decays linearly to 0 after warm-up (paper: 100k)."""
+    bf16: bool = True
+    """bfloat16 autocast for training steps on the CPU (1.6-2.4x faster here; softmax stays float32)."""
+    schedule_steps: int = 100_000
+    """Length of the linear decay schedule; 0 means `steps`. Larger values train on the first part
+    of a longer schedule (the paper's 100k). Measured here: decaying to 0 over 3k steps kept the
+    masks uniform (mask_max 0.133); the same 3.2k steps of a 100k schedule split them at ~1.7k."""
     grad_clip: float = 0.0
     """Global gradient-norm clip; 0 disables (paper: none)."""
     seed: int = 0
@@ -109,31 +115,68 @@ class PretrainConfig:
     """Frames per backbone forward pass when building the feature cache."""
 
     def __post_init__(self) -> None:
-        positive = ("image_size", "eval_frames", "n_slots", "slot_dim", "iters", "feature_dim",
-                    "decoder_hidden", "decoder_layers", "predictor_layers", "predictor_hidden",
-                    "predictor_heads", "allocator_layers", "clip_len", "frame_step", "batch_size",
-                    "steps", "log_every", "cache_batch")  # fmt: skip
+        positive = (
+            "image_size",
+            "eval_frames",
+            "n_slots",
+            "slot_dim",
+            "iters",
+            "feature_dim",
+            "decoder_hidden",
+            "decoder_layers",
+            "predictor_layers",
+            "predictor_hidden",
+            "predictor_heads",
+            "allocator_layers",
+            "clip_len",
+            "frame_step",
+            "batch_size",
+            "steps",
+            "log_every",
+            "cache_batch",
+        )
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.schedule_steps and self.schedule_steps < self.steps:
+            raise ValueError(
+                f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) or >= steps ({self.steps})"
+            )
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:
             raise ValueError(f"holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
         if self.lr <= 0 or self.sim_temperature <= 0:
-            raise ValueError(f"lr and sim_temperature must be positive, got {self.lr}, {self.sim_temperature}")
-        if self.weight_decay < 0 or self.grad_clip < 0 or self.featrec_weight < 0 or self.warmup_steps < 0:
-            raise ValueError("weight_decay, grad_clip, featrec_weight and warmup_steps must be >= 0")
+            raise ValueError(
+                f"lr and sim_temperature must be positive, got {self.lr}, {self.sim_temperature}"
+            )
+        if (
+            self.weight_decay < 0
+            or self.grad_clip < 0
+            or self.featrec_weight < 0
+            or self.warmup_steps < 0
+        ):
+            raise ValueError(
+                "weight_decay, grad_clip, featrec_weight and warmup_steps must be >= 0"
+            )
         if self.warmup_steps >= self.steps:
-            raise ValueError(f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})")
+            raise ValueError(
+                f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"
+            )
         strides = {"efficientnet_lite0": (8, 16), "dinov2_vitb14": (14,)}[self.backbone]
         if self.feature_stride not in strides:
-            raise ValueError(f"backbone {self.backbone} has feature_stride in {list(strides)}, "
-                             f"got {self.feature_stride}")  # fmt: skip
+            raise ValueError(
+                f"backbone {self.backbone} has feature_stride in {list(strides)}, "
+                f"got {self.feature_stride}"
+            )
         if self.model == "videosaur" and self.clip_len < 2:
-            raise ValueError(f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}")
+            raise ValueError(
+                f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"
+            )
         if self.slot_dim % self.predictor_heads:
-            raise ValueError(f"slot_dim ({self.slot_dim}) must divide by predictor_heads ({self.predictor_heads})")
+            raise ValueError(
+                f"slot_dim ({self.slot_dim}) must divide by predictor_heads ({self.predictor_heads})"
+            )
 
     @property
     def frames_per_sample(self) -> int:
@@ -142,11 +185,29 @@ class PretrainConfig:
 
 
 PAPER = PretrainConfig(
-    model="videosaur", backbone="dinov2_vitb14", feature_stride=14, image_size=224,
-    n_slots=10, slot_dim=128, iters=3, init="random", straight_through=False,
-    feature_dim=128, decoder_hidden=512, decoder_layers=3,
-    predictor_layers=1, predictor_hidden=512, predictor_heads=4, allocator_layers=2,
-    batch_size=128, lr=1e-4, weight_decay=0.0, warmup_steps=2500, steps=100_000, threads=0,
-)  # fmt: skip
+    model="videosaur",
+    backbone="dinov2_vitb14",
+    feature_stride=14,
+    image_size=224,
+    n_slots=10,
+    slot_dim=128,
+    iters=3,
+    init="random",
+    straight_through=False,
+    feature_dim=128,
+    decoder_hidden=512,
+    decoder_layers=3,
+    predictor_layers=1,
+    predictor_hidden=512,
+    predictor_heads=4,
+    allocator_layers=2,
+    batch_size=128,
+    lr=1e-4,
+    weight_decay=0.0,
+    warmup_steps=2500,
+    steps=100_000,
+    threads=0,
+    bf16=False,
+)
 """The paper's VIDEOSAUR* settings (Tables of model and training details); DINOSAUR* is the same
 with model='dinosaur' and decoder_hidden=768."""

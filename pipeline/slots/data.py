@@ -51,7 +51,9 @@ class DemoSource:
         self.store = DemoStore(path)
         self.camera = camera or self.store.cameras[0]
         if self.camera not in self.store.cameras:
-            raise KeyError(f"{path} has no camera {self.camera!r}; it has {list(self.store.cameras)}")
+            raise KeyError(
+                f"{path} has no camera {self.camera!r}; it has {list(self.store.cameras)}"
+            )
         self.name = f"{Path(path).name}/{self.camera}"
         self.starts = self.store.episodes["start"].astype(np.int64)
         self.lengths = self.store.episodes["length"].astype(np.int64)
@@ -127,8 +129,14 @@ class FeatureBackbone:
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready: what made the features (stored with caches and checkpoints)."""
-        return {"name": self.name, "stride": self.stride, "grid": list(self.grid), "dim": self.dim,
-                "weights_sha256": self.weights_sha256, "preprocess": self.preprocess.describe()}  # fmt: skip
+        return {
+            "name": self.name,
+            "stride": self.stride,
+            "grid": list(self.grid),
+            "dim": self.dim,
+            "weights_sha256": self.weights_sha256,
+            "preprocess": self.preprocess.describe(),
+        }
 
 
 def build_backbone(
@@ -140,7 +148,11 @@ def build_backbone(
 
     options = EncoderOptions(weights=weights, random_init=random_init)
     if name == "efficientnet_lite0":
-        from pipeline.encoders.families.efficientnet_lite0 import StrideMap, lite0_backbone, lite0_preprocess
+        from pipeline.encoders.families.efficientnet_lite0 import (
+            StrideMap,
+            lite0_backbone,
+            lite0_preprocess,
+        )
 
         stages = {16: 5, 8: 3}
         if stride not in stages:
@@ -152,7 +164,9 @@ def build_backbone(
         from pipeline.encoders.families.dinov2 import PREPROCESS, SIZE, Tokens, dinov2_vitb14
 
         if stride != 14 or image_size != SIZE:
-            raise ValueError(f"DINOv2 runs at stride 14 and {SIZE} px, got {stride} and {image_size}")
+            raise ValueError(
+                f"DINOv2 runs at stride 14 and {SIZE} px, got {stride} and {image_size}"
+            )
         vit, sha = dinov2_vitb14(options)
         network, dim, preprocess = Tokens(vit, cls=False), 768, PREPROCESS
     else:
@@ -173,7 +187,9 @@ def seg_to_input(seg: np.ndarray, preprocess: Preprocess) -> torch.Tensor:
     return x[:, 0, top : top + preprocess.crop, left : left + preprocess.crop].long()
 
 
-def entity_fractions(seg_input: torch.Tensor, ids: list[int], grid: tuple[int, int]) -> torch.Tensor:
+def entity_fractions(
+    seg_input: torch.Tensor, ids: list[int], grid: tuple[int, int]
+) -> torch.Tensor:
     """(B, S, S) ids -> (B, len(ids), h, w): the fraction of each patch covered by each entity."""
     onehot = torch.stack([(seg_input == i).float() for i in ids], 1)
     return F.adaptive_avg_pool2d(onehot, grid)
@@ -182,7 +198,9 @@ def entity_fractions(seg_input: torch.Tensor, ids: list[int], grid: tuple[int, i
 def upsample_masks(masks: torch.Tensor, grid: tuple[int, int], size: int) -> torch.Tensor:
     """(B, K, N) patch masks -> (B, K, S, S), bilinear (as DINOSAUR evaluates)."""
     b, k, _ = masks.shape
-    return F.interpolate(masks.reshape(b, k, *grid), size=(size, size), mode="bilinear", align_corners=False)
+    return F.interpolate(
+        masks.reshape(b, k, *grid), size=(size, size), mode="bilinear", align_corners=False
+    )
 
 
 class FeatureCache:
@@ -197,15 +215,21 @@ class FeatureCache:
 
     @staticmethod
     def key(sources: list[VideoSource], backbone: FeatureBackbone) -> str:
-        blob = json.dumps({"sources": [s.fingerprint for s in sources], "backbone": backbone.describe()},
-                          sort_keys=True)  # fmt: skip
+        blob = json.dumps(
+            {"sources": [s.fingerprint for s in sources], "backbone": backbone.describe()},
+            sort_keys=True,
+        )
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     @classmethod
     def build(
-        cls, sources: list[VideoSource], backbone: FeatureBackbone, folder: Path, batch: int = 32,
+        cls,
+        sources: list[VideoSource],
+        backbone: FeatureBackbone,
+        folder: Path,
+        batch: int = 32,
         progress: bool = True,
-    ) -> FeatureCache:  # fmt: skip
+    ) -> FeatureCache:
         """Load the cache for (sources, backbone) from `folder`, computing it if missing."""
         key = cls.key(sources, backbone)
         npy, meta_path = folder / f"{key}.npy", folder / f"{key}.json"
@@ -216,8 +240,12 @@ class FeatureCache:
 
         folder.mkdir(parents=True, exist_ok=True)
         total = sum(int(s.lengths.sum()) for s in sources)
-        out = np.lib.format.open_memmap(str(npy) + ".part", "w+", np.float16,
-                                        (total, backbone.grid[0] * backbone.grid[1], backbone.dim))  # fmt: skip
+        out = np.lib.format.open_memmap(
+            str(npy) + ".part",
+            "w+",
+            np.float16,
+            (total, backbone.grid[0] * backbone.grid[1], backbone.dim),
+        )
         offsets, at = [], 0
         bar = tqdm(total=total, unit="frame", desc=f"cache {backbone.name}", disable=not progress)
         for source in sources:
@@ -232,13 +260,19 @@ class FeatureCache:
         out.flush()
         del out
         Path(str(npy) + ".part").rename(npy)
-        meta = {"offsets": offsets, "sources": [s.fingerprint for s in sources], "backbone": backbone.describe()}
+        meta = {
+            "offsets": offsets,
+            "sources": [s.fingerprint for s in sources],
+            "backbone": backbone.describe(),
+        }
         meta_path.write_text(json.dumps(meta, indent=2))
-        return cls(np.load(npy, mmap_mode="r"), offsets, meta)
+        return cls(np.load(npy, mmap_mode="r"), offsets, json.loads(meta_path.read_text()))
 
     def channel_stats(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-channel mean and std over the given frames (training frames only)."""
-        x = torch.from_numpy(np.asarray(self.features[np.sort(rows)], dtype=np.float32)).flatten(0, 1)
+        x = torch.from_numpy(np.asarray(self.features[np.sort(rows)], dtype=np.float32)).flatten(
+            0, 1
+        )
         return x.mean(0), x.std(0).clamp_min(1e-4)
 
 
@@ -254,18 +288,32 @@ class ClipSampler:
     among their clip starts: yields float32 (B, L, N, D) tensors from the cache."""
 
     def __init__(
-        self, cache: FeatureCache, sources: list[VideoSource], episodes: list[np.ndarray],
-        weights: list[float], clip_len: int, step: int, seed: int,
-    ) -> None:  # fmt: skip
+        self,
+        cache: FeatureCache,
+        sources: list[VideoSource],
+        episodes: list[np.ndarray],
+        weights: list[float],
+        clip_len: int,
+        step: int,
+        seed: int,
+    ) -> None:
         self.cache, self.clip_len, self.step = cache, clip_len, step
         span = (clip_len - 1) * step
         self.starts: list[np.ndarray] = []
-        for source, picks, offset in zip(sources, episodes, cache.offsets):
-            per = [offset + source.starts[e] + np.arange(max(0, source.lengths[e] - span)) for e in picks]
+        for source, picks, offset in zip(sources, episodes, cache.offsets, strict=False):
+            per = [
+                offset + source.starts[e] + np.arange(max(0, source.lengths[e] - span))
+                for e in picks
+            ]
             self.starts.append(np.concatenate(per) if per else np.zeros(0, np.int64))
-        w = np.array([wt if len(s) else 0.0 for wt, s in zip(weights, self.starts)], dtype=np.float64)
+        w = np.array(
+            [wt if len(s) else 0.0 for wt, s in zip(weights, self.starts, strict=False)],
+            dtype=np.float64,
+        )
         if w.sum() == 0:
-            raise ValueError(f"no episode is long enough for clips of {clip_len} frames {step} apart")
+            raise ValueError(
+                f"no episode is long enough for clips of {clip_len} frames {step} apart"
+            )
         self.weights = w / w.sum()
         self.rng = np.random.default_rng(seed)
 

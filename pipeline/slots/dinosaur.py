@@ -17,15 +17,21 @@ from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
 class MLPDecoder(nn.Module):
     """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded at each position."""
 
-    def __init__(self, slot_dim: int, out_dim: int, hidden: tuple[int, ...], n_patches: int) -> None:
+    def __init__(
+        self, slot_dim: int, out_dim: int, hidden: tuple[int, ...], n_patches: int
+    ) -> None:
         super().__init__()
         self.out_dim = out_dim
         self.mlp = MLP(slot_dim, out_dim + 1, hidden)
         self.pos_emb = nn.Parameter(torch.randn(1, 1, n_patches, slot_dim) * slot_dim**-0.5)
 
     def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
-        x = slots[:, :, None, :] + self.pos_emb  # (B, K, N, S)
-        recons, alpha = self.mlp(x).split((self.out_dim, 1), dim=-1)
+        # The first Linear of (slot + pos) is Linear(slot) + W pos: never build the (B, K, N, S) sum.
+        first, rest = self.mlp.layers[0], self.mlp.layers[1:]
+        x = first(slots)[:, :, None, :] + nn.functional.linear(
+            self.pos_emb, first.weight
+        )  # (B, K, N, H)
+        recons, alpha = rest(x).split((self.out_dim, 1), dim=-1)
         masks = alpha.squeeze(-1).softmax(dim=1)  # (B, K, N), sums to one over slots
         recon = torch.einsum("bkn,bknd->bnd", masks, recons)
         return {"reconstruction": recon, "masks": masks}
@@ -73,8 +79,13 @@ class Dinosaur(nn.Module):
         self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
         self.initializer = build_initializer(init, n_slots, slot_dim)
         self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
-        self.grouper = SlotAttention(proj_dim, slot_dim, hidden_dim=mlp_hidden, iters=iters,
-                                     straight_through=straight_through)  # fmt: skip
+        self.grouper = SlotAttention(
+            proj_dim,
+            slot_dim,
+            hidden_dim=mlp_hidden,
+            iters=iters,
+            straight_through=straight_through,
+        )
         self.decoder = MLPDecoder(slot_dim, feat_dim, (decoder_hidden,) * decoder_layers, n_patches)
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
@@ -84,7 +95,10 @@ class Dinosaur(nn.Module):
         return (features - self.feature_mean) / self.feature_std
 
     def group(
-        self, features: torch.Tensor, init: torch.Tensor | None = None, generator: torch.Generator | None = None
+        self,
+        features: torch.Tensor,
+        init: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
     ) -> dict[str, torch.Tensor]:
         """(B, N, D) raw features -> {"slots": (B, K, S), "masks": (B, K, N)}; `init` overrides the
         initializer."""
@@ -92,13 +106,19 @@ class Dinosaur(nn.Module):
             init = self.initializer(len(features), generator)
         return self.grouper(init, self.project(self.normalize(features)))
 
-    def forward(self, features: torch.Tensor, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, features: torch.Tensor, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
         """(B, N, D) raw -> slots, grouping masks, decoder masks (B, K, N), reconstruction and its
         target (the normalised features, (B, N, D))."""
         out = self.group(features, generator=generator)
         dec = self.decoder(out["slots"])
-        return {**out, "decoder_masks": dec["masks"], "reconstruction": dec["reconstruction"],
-                "target": self.normalize(features)}  # fmt: skip
+        return {
+            **out,
+            "decoder_masks": dec["masks"],
+            "reconstruction": dec["reconstruction"],
+            "target": self.normalize(features),
+        }
 
     def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
         """(B, 1, N, D) or (B, N, D) features -> feature reconstruction MSE."""

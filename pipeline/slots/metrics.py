@@ -25,7 +25,11 @@ def adjusted_rand_index(true: np.ndarray, pred: np.ndarray) -> float:
     table = np.zeros((t.max() + 1, p.max() + 1), dtype=np.float64)
     np.add.at(table, (t, p), 1)
     index = _pairs(table)
-    a, b, n = _pairs(table.sum(1)), _pairs(table.sum(0)), _pairs(np.array([len(t)], dtype=np.float64))
+    a, b, n = (
+        _pairs(table.sum(1)),
+        _pairs(table.sum(0)),
+        _pairs(np.array([len(t)], dtype=np.float64)),
+    )
     expected = a * b / n if n > 0 else 0.0
     top = 0.5 * (a + b) - expected
     return 1.0 if top == 0 else (index - expected) / top
@@ -34,17 +38,19 @@ def adjusted_rand_index(true: np.ndarray, pred: np.ndarray) -> float:
 def fg_ari(pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)) -> float:
     """Mean over images of the ARI on pixels whose true id is not in `ignore` (NaN if none)."""
     scores = []
-    for p, t in zip(pred, true):
+    for p, t in zip(pred, true, strict=False):
         keep = ~np.isin(t, ignore)
         if keep.sum() > 1:
             scores.append(adjusted_rand_index(t[keep], p[keep]))
     return float(np.mean(scores)) if scores else float("nan")
 
 
-def best_overlaps(pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)) -> list[tuple[int, float]]:
+def best_overlaps(
+    pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)
+) -> list[tuple[int, float]]:
     """(entity id, best IoU over predicted masks) for every true entity of every image."""
     out = []
-    for p, t in zip(pred, true):
+    for p, t in zip(pred, true, strict=False):
         labels = np.unique(p)
         for entity in np.unique(t):
             if entity in ignore:
@@ -61,7 +67,9 @@ def mbo(pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)) -> f
     return float(np.mean([iou for _, iou in overlaps])) if overlaps else float("nan")
 
 
-def segmentation_scores(pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)) -> dict[str, float]:
+def segmentation_scores(
+    pred: np.ndarray, true: np.ndarray, ignore: tuple[int, ...] = (0,)
+) -> dict[str, float]:
     """FG-ARI, mBO and the mean best overlap per group (table, robot, objects)."""
     overlaps = best_overlaps(pred, true, ignore)
     scores = {"fg_ari": fg_ari(pred, true, ignore), "mbo": mbo(pred, true, ignore)}

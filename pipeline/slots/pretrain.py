@@ -42,13 +42,17 @@ def open_sources(cfg: PretrainConfig, demos: Path | None) -> tuple[list[VideoSou
         if demos is None:
             raise ValueError("pretrain has no sources: list them under `sources:` or pass --demos")
         return [open_source(demos, "demos")], [1.0]
-    return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [s.weight for s in cfg.sources]
+    return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [
+        s.weight for s in cfg.sources
+    ]
 
 
-def eval_rows(sources: list[VideoSource], held: list[np.ndarray], cache: FeatureCache, n: int) -> list[tuple[int, int, int]]:
+def eval_rows(
+    sources: list[VideoSource], held: list[np.ndarray], cache: FeatureCache, n: int
+) -> list[tuple[int, int, int]]:
     """(source, local frame, cache row) of up to `n` held-out frames with segmentation, spread evenly."""
     rows = []
-    for s, (source, episodes) in enumerate(zip(sources, held)):
+    for s, (source, episodes) in enumerate(zip(sources, held, strict=False)):
         if getattr(source, "has_seg", False):
             for e in episodes:
                 local = source.starts[e] + np.arange(source.lengths[e])
@@ -59,8 +63,9 @@ def eval_rows(sources: list[VideoSource], held: list[np.ndarray], cache: Feature
     return [rows[i] for i in pick]
 
 
-def _learned_masks(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache,
-                   rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+def _learned_masks(
+    model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, rows: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Decoder and grouping masks (F, K, N) of each eval row; VIDEOSAUR sees the clip ending there."""
     if cfg.model == "dinosaur":
         x = torch.from_numpy(np.asarray(cache.features[rows], dtype=np.float32))
@@ -69,13 +74,22 @@ def _learned_masks(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCa
     back = (cfg.clip_len - 1) * cfg.frame_step
     clips = np.maximum(rows[:, None] - back + cfg.frame_step * np.arange(cfg.clip_len)[None], 0)
     x = torch.from_numpy(np.asarray(cache.features[clips.reshape(-1)], dtype=np.float32))
-    out = model(x.reshape(len(rows), cfg.clip_len, *x.shape[1:]), generator=torch.Generator().manual_seed(0))
+    out = model(
+        x.reshape(len(rows), cfg.clip_len, *x.shape[1:]), generator=torch.Generator().manual_seed(0)
+    )
     return out["decoder_masks"][:, -1], out["masks"][:, -1]
 
 
 @torch.inference_mode()
-def evaluate(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, backbone: Any,
-             sources: list[VideoSource], picks: list[tuple[int, int, int]], gallery: Path | None) -> dict[str, Any]:  # fmt: skip
+def evaluate(
+    model: torch.nn.Module,
+    cfg: PretrainConfig,
+    cache: FeatureCache,
+    backbone: Any,
+    sources: list[VideoSource],
+    picks: list[tuple[int, int, int]],
+    gallery: Path | None,
+) -> dict[str, Any]:
     """Scores of learned / random / k-means / oracle masks on the picked frames (+ the gallery)."""
     from pipeline.encoders.families.slots import kmeans
 
@@ -101,19 +115,29 @@ def evaluate(model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, b
     scores["eval_frames"] = len(rows)
     if gallery is not None:
         shown = np.linspace(0, len(rows) - 1, min(GALLERY_ROWS, len(rows))).round().astype(int)
-        frames = np.concatenate([sources[picks[i][0]].frames(slice(picks[i][1], picks[i][1] + 1)) for i in shown])
+        frames = np.concatenate(
+            [sources[picks[i][0]].frames(slice(picks[i][1], picks[i][1] + 1)) for i in shown]
+        )
         from pipeline.slots.gallery import save_mask_gallery
 
         soft = upsample_masks(decoder[shown], grid, size).numpy()
-        save_mask_gallery(input_view(frames, backbone.preprocess), truth[shown].numpy(),
-                          {n: labels[n][shown] for n in ("learned", "kmeans", "oracle")}, soft, gallery)  # fmt: skip
+        save_mask_gallery(
+            input_view(frames, backbone.preprocess),
+            truth[shown].numpy(),
+            {n: labels[n][shown] for n in ("learned", "kmeans", "oracle")},
+            soft,
+            gallery,
+        )
     return scores
 
 
 def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
     """(B, H, W, 3) uint8 -> the (B, S, S, 3) uint8 crop the network sees."""
     x = preprocess(frames)
-    mean, std = torch.tensor(preprocess.mean).view(1, 3, 1, 1), torch.tensor(preprocess.std).view(1, 3, 1, 1)
+    mean, std = (
+        torch.tensor(preprocess.mean).view(1, 3, 1, 1),
+        torch.tensor(preprocess.std).view(1, 3, 1, 1),
+    )
     return ((x * std + mean).clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).numpy()
 
 
@@ -127,22 +151,36 @@ def write_curve(curve: list[dict[str, float]], out: Path) -> None:
     (out / "loss.json").write_text(json.dumps(curve, indent=1) + "\n")
 
 
-def pretrain(cfg: PretrainConfig, out: Path, demos: Path | None = None, cache_dir: Path | None = None,
-             progress: bool = True) -> dict[str, Any]:  # fmt: skip
+def pretrain(
+    cfg: PretrainConfig,
+    out: Path,
+    demos: Path | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
     """Run the whole job into the folder `out`; returns the metrics."""
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
-    cache = FeatureCache.build(sources, backbone, cache_dir or out.parent / ".feature-cache", cfg.cache_batch, progress)
+    cache = FeatureCache.build(
+        sources, backbone, cache_dir or out.parent / ".feature-cache", cfg.cache_batch, progress
+    )
     splits = [split_episodes(len(s.starts), cfg.holdout_fraction, cfg.seed) for s in sources]
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1])
     if cfg.target_norm == "channel":
-        train_rows = np.concatenate([off + s.starts[e] + np.arange(s.lengths[e]) for s, eps, off
-                                     in zip(sources, train_eps, cache.offsets) for e in eps])  # fmt: skip
-        sub = np.random.default_rng(cfg.seed).choice(train_rows, min(len(train_rows), 2000), replace=False)
+        train_rows = np.concatenate(
+            [
+                off + s.starts[e] + np.arange(s.lengths[e])
+                for s, eps, off in zip(sources, train_eps, cache.offsets, strict=False)
+                for e in eps
+            ]
+        )
+        sub = np.random.default_rng(cfg.seed).choice(
+            train_rows, min(len(train_rows), 2000), replace=False
+        )
         model.feature_mean, model.feature_std = cache.channel_stats(sub)
     step = cfg.frame_step if cfg.model == "videosaur" else 1
     sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
@@ -153,6 +191,13 @@ def pretrain(cfg: PretrainConfig, out: Path, demos: Path | None = None, cache_di
     picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
     last = curve[-1]
-    return {"model": cfg.model, "steps": cfg.steps, "steps_per_second": round(steps_per_second, 3),
-            "final_loss": last["loss"], "final_mask_max": last["mask_max"], "cache_frames": len(cache.features),
-            "sources": [s.name for s in sources], **scores}  # fmt: skip
+    return {
+        "model": cfg.model,
+        "steps": cfg.steps,
+        "steps_per_second": round(steps_per_second, 3),
+        "final_loss": last["loss"],
+        "final_mask_max": last["mask_max"],
+        "cache_frames": len(cache.features),
+        "sources": [s.name for s in sources],
+        **scores,
+    }

@@ -40,7 +40,9 @@ def read_lightning_state(path: str | Path) -> dict[str, torch.Tensor]:
     return {k: v for k, v in state.items() if isinstance(v, torch.Tensor)}
 
 
-def map_state(state: dict[str, torch.Tensor], video: bool) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+def map_state(
+    state: dict[str, torch.Tensor], video: bool
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
     """(their state) -> (our slot-model state, the backbone's timm state); unknown keys are errors."""
     grouper = "corrector" if video else "grouper"
     ours, backbone = {}, {}
@@ -53,7 +55,9 @@ def map_state(state: dict[str, torch.Tensor], video: bool) -> tuple[dict[str, to
                 new = re.sub(pattern, repl.replace("<grouper>", grouper), key)
                 break
         else:
-            raise KeyError(f"unexpected key {key!r} in a released {'VIDEOSAUR' if video else 'DINOSAUR'} checkpoint")
+            raise KeyError(
+                f"unexpected key {key!r} in a released {'VIDEOSAUR' if video else 'DINOSAUR'} checkpoint"
+            )
         m = re.match(r"(.*\.self_attn\.)qkv\.(weight|bias)$", new)
         if m:
             dim = value.shape[0] // 3
@@ -65,45 +69,75 @@ def map_state(state: dict[str, torch.Tensor], video: bool) -> tuple[dict[str, to
 
 def _linears(state: dict[str, torch.Tensor], prefix: str) -> list[torch.Tensor]:
     """Weights of the Linear layers (2-D) under `prefix` + 'layers.i.weight', in order."""
-    found = {int(m[1]): v for k, v in state.items() if (m := re.match(re.escape(prefix) + r"layers\.(\d+)\.weight$", k)) and v.ndim == 2}
+    found = {
+        int(m[1]): v
+        for k, v in state.items()
+        if (m := re.match(re.escape(prefix) + r"layers\.(\d+)\.weight$", k)) and v.ndim == 2
+    }
     return [found[i] for i in sorted(found)]
 
 
-def build_released(state: dict[str, torch.Tensor], video: bool, n_slots: int, iters: int = 3) -> Dinosaur | Videosaur:
+def build_released(
+    state: dict[str, torch.Tensor], video: bool, n_slots: int, iters: int = 3
+) -> Dinosaur | Videosaur:
     """Our model with the shapes of a mapped released state (see `map_state`), weights loaded."""
     init = "random" if "initializer.mean" in state else "learned"
     slot_dim = state["initializer.mean" if init == "random" else "initializer.slots"].shape[-1]
     proj = _linears(state, "project.mlp.")
     grouper = "corrector" if video else "grouper"
     slot_mlp = _linears(state, f"{grouper}.mlp.")
-    common = dict(feat_dim=proj[0].shape[1], n_slots=n_slots, slot_dim=slot_dim, iters=iters, init=init,
-                  proj_dim=proj[-1].shape[0], proj_hidden=proj[0].shape[0], mlp_hidden=slot_mlp[0].shape[0])  # fmt: skip
+    common = dict(
+        feat_dim=proj[0].shape[1],
+        n_slots=n_slots,
+        slot_dim=slot_dim,
+        iters=iters,
+        init=init,
+        proj_dim=proj[-1].shape[0],
+        proj_hidden=proj[0].shape[0],
+        mlp_hidden=slot_mlp[0].shape[0],
+    )
     if not video:
         dec = _linears(state, "decoder.mlp.")
         n_patches = state["decoder.pos_emb"].shape[2]
         model: Dinosaur | Videosaur = Dinosaur(
-            n_patches=n_patches, decoder_hidden=dec[0].shape[0], decoder_layers=len(dec) - 1, **common)
+            n_patches=n_patches,
+            decoder_hidden=dec[0].shape[0],
+            decoder_layers=len(dec) - 1,
+            **common,
+        )
         model.feat_dim = dec[-1].shape[0] - 1
     else:
         blocks = {int(m[1]) for k in state if (m := re.match(r"predictor\.blocks\.(\d+)\.", k))}
-        alloc = {int(m[1]) for k in state if (m := re.match(r"decoder\.allocator\.blocks\.(\d+)\.", k))}
+        alloc = {
+            int(m[1]) for k in state if (m := re.match(r"decoder\.allocator\.blocks\.(\d+)\.", k))
+        }
         renderer = _linears(state, "decoder.renderer.")
         heads = 4 if slot_dim % 4 == 0 else 1
         model = Videosaur(
-            n_patches=state["decoder.pos_emb"].shape[1], decoder_hidden=state["decoder.allocator.blocks.0.linear1.weight"].shape[0],
-            allocator_layers=len(alloc), predictor_layers=len(blocks), predictor_heads=heads,
-            predictor_hidden=state["predictor.blocks.0.linear1.weight"].shape[0], logit_scale=(slot_dim // heads) ** 0.5,
-            renderer_dims=tuple(w.shape[0] for w in renderer), out_dim=state["decoder.output_transform.weight"].shape[0],
-            **common)  # fmt: skip
+            n_patches=state["decoder.pos_emb"].shape[1],
+            decoder_hidden=state["decoder.allocator.blocks.0.linear1.weight"].shape[0],
+            allocator_layers=len(alloc),
+            predictor_layers=len(blocks),
+            predictor_heads=heads,
+            predictor_hidden=state["predictor.blocks.0.linear1.weight"].shape[0],
+            logit_scale=(slot_dim // heads) ** 0.5,
+            renderer_dims=tuple(w.shape[0] for w in renderer),
+            out_dim=state["decoder.output_transform.weight"].shape[0],
+            **common,
+        )
     missing = set(model.state_dict()) - set(state) - {"feature_mean", "feature_std"}
     unexpected = set(state) - set(model.state_dict())
     if missing or unexpected:
-        raise KeyError(f"released checkpoint does not fit: lacks {sorted(missing)}, extra {sorted(unexpected)}")
+        raise KeyError(
+            f"released checkpoint does not fit: lacks {sorted(missing)}, extra {sorted(unexpected)}"
+        )
     model.load_state_dict(state, strict=False)
     return model.eval()
 
 
-def load_released(path: str | Path, video: bool, n_slots: int, iters: int = 3) -> tuple[Dinosaur | Videosaur, dict[str, Any]]:
+def load_released(
+    path: str | Path, video: bool, n_slots: int, iters: int = 3
+) -> tuple[Dinosaur | Videosaur, dict[str, Any]]:
     """A released `.ckpt` -> (our model, the backbone's timm state dict, possibly empty)."""
     ours, backbone = map_state(read_lightning_state(path), video)
     return build_released(ours, video, n_slots, iters), backbone

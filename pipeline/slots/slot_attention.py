@@ -20,14 +20,19 @@ class MLP(nn.Module):
     """`layers`: [LayerNorm] Linear ReLU ... Linear; optionally residual (input added back)."""
 
     def __init__(
-        self, inp: int, out: int, hidden: tuple[int, ...], layer_norm: bool = False, residual: bool = False
+        self,
+        inp: int,
+        out: int,
+        hidden: tuple[int, ...],
+        layer_norm: bool = False,
+        residual: bool = False,
     ) -> None:
         super().__init__()
         if residual and inp != out:
             raise ValueError(f"a residual MLP needs inp == out, got {inp} and {out}")
         layers: list[nn.Module] = [nn.LayerNorm(inp)] if layer_norm else []
         dims = (inp, *hidden)
-        for a, b in zip(dims[:-1], dims[1:]):
+        for a, b in zip(dims[:-1], dims[1:], strict=False):
             layers += [nn.Linear(a, b), nn.ReLU()]
         layers.append(nn.Linear(dims[-1], out))
         self.layers = nn.Sequential(*layers)
@@ -104,7 +109,9 @@ class SlotAttention(nn.Module):
         self.to_k = nn.Linear(inp_dim, kvq_dim, bias=False)
         self.to_v = nn.Linear(inp_dim, kvq_dim, bias=False)
         self.gru = nn.GRUCell(kvq_dim, slot_dim)
-        self.mlp = MLP(slot_dim, slot_dim, (hidden_dim or 4 * slot_dim,), layer_norm=True, residual=True)
+        self.mlp = MLP(
+            slot_dim, slot_dim, (hidden_dim or 4 * slot_dim,), layer_norm=True, residual=True
+        )
         self.norm_features = nn.LayerNorm(inp_dim)
         self.norm_slots = nn.LayerNorm(slot_dim)
         self.iters, self.eps, self.straight_through = iters, eps, straight_through

@@ -33,14 +33,20 @@ def train(
 ) -> tuple[list[dict[str, float]], float]:
     """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second)."""
     torch.manual_seed(cfg.seed)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, cfg.warmup_steps, cfg.steps))
+    opt = torch.optim.AdamW(
+        model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay
+    )
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: lr_factor(s, cfg.warmup_steps, cfg.schedule_steps or cfg.steps)
+    )
     model.train()
     curve, window = [], []
     started = time.perf_counter()
     bar = tqdm(range(cfg.steps), desc=f"pretrain {cfg.model}", disable=not progress)
     for step in bar:
-        loss, logs = model.loss(sample(cfg.batch_size))
+        batch = sample(cfg.batch_size)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+            loss, logs = model.loss(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:
@@ -50,7 +56,11 @@ def train(
         window.append(logs)
         if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
             row = {k: sum(w[k] for w in window) / len(window) for k in window[0]}
-            row.update(step=step + 1, lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - started, 2))
+            row.update(
+                step=step + 1,
+                lr=opt.param_groups[0]["lr"],
+                seconds=round(time.perf_counter() - started, 2),
+            )
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
             bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
             window = []

@@ -27,7 +27,9 @@ class Attention(nn.Module):
     `logit_scale` multiplies query-key dots; None is the usual head_dim ** -0.5.
     """
 
-    def __init__(self, dim: int, heads: int, kv_dim: int | None = None, logit_scale: float | None = None) -> None:
+    def __init__(
+        self, dim: int, heads: int, kv_dim: int | None = None, logit_scale: float | None = None
+    ) -> None:
         super().__init__()
         if dim % heads:
             raise ValueError(f"dim {dim} must divide by heads {heads}")
@@ -40,7 +42,11 @@ class Attention(nn.Module):
     def forward(self, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
         b, n, d = x.shape
         q = self.q(x).view(b, n, self.heads, self.head_dim).transpose(1, 2)
-        k, v = self.kv(memory).view(b, memory.shape[1], 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        k, v = (
+            self.kv(memory)
+            .view(b, memory.shape[1], 2, self.heads, self.head_dim)
+            .permute(2, 0, 3, 1, 4)
+        )
         attn = (q @ k.transpose(-2, -1) * self.logit_scale).softmax(dim=-1)
         return self.out_proj((attn @ v).transpose(1, 2).reshape(b, n, d))
 
@@ -48,8 +54,14 @@ class Attention(nn.Module):
 class Block(nn.Module):
     """Pre-norm transformer block; attends to `memory` when given (cross), else to itself."""
 
-    def __init__(self, dim: int, heads: int, hidden: int, kv_dim: int | None = None,
-                 logit_scale: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        dim: int,
+        heads: int,
+        hidden: int,
+        kv_dim: int | None = None,
+        logit_scale: float | None = None,
+    ) -> None:
         super().__init__()
         self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.self_attn = Attention(dim, heads, kv_dim, logit_scale)
@@ -64,10 +76,19 @@ class Block(nn.Module):
 class Transformer(nn.Module):
     """A stack of `Block`s: (B, L, E) [, memory (B, M, kv_dim)] -> (B, L, E)."""
 
-    def __init__(self, dim: int, layers: int, heads: int, hidden: int, kv_dim: int | None = None,
-                 logit_scale: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        dim: int,
+        layers: int,
+        heads: int,
+        hidden: int,
+        kv_dim: int | None = None,
+        logit_scale: float | None = None,
+    ) -> None:
         super().__init__()
-        self.blocks = nn.ModuleList(Block(dim, heads, hidden, kv_dim, logit_scale) for _ in range(layers))
+        self.blocks = nn.ModuleList(
+            Block(dim, heads, hidden, kv_dim, logit_scale) for _ in range(layers)
+        )
 
     def forward(self, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
         for block in self.blocks:
@@ -83,11 +104,22 @@ class SlotMixerDecoder(nn.Module):
     decodes the mixed slot plus the position embedding.
     """
 
-    def __init__(self, slot_dim: int, out_dim: int, embed_dim: int, n_patches: int, allocator_layers: int = 2,
-                 heads: int = 4, hidden: int = 512, logit_scale: float | None = None,
-                 renderer_dims: tuple[int, ...] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        slot_dim: int,
+        out_dim: int,
+        embed_dim: int,
+        n_patches: int,
+        allocator_layers: int = 2,
+        heads: int = 4,
+        hidden: int = 512,
+        logit_scale: float | None = None,
+        renderer_dims: tuple[int, ...] | None = None,
+    ) -> None:
         super().__init__()
-        self.allocator = Transformer(embed_dim, allocator_layers, heads, hidden, slot_dim, logit_scale)
+        self.allocator = Transformer(
+            embed_dim, allocator_layers, heads, hidden, slot_dim, logit_scale
+        )
         att = max(embed_dim, slot_dim)
         self.to_q = nn.Linear(embed_dim, att, bias=False)
         self.to_k = nn.Linear(slot_dim, att, bias=False)
@@ -97,7 +129,9 @@ class SlotMixerDecoder(nn.Module):
         self.renderer = MLP(slot_dim, dims[-1], dims[:-1])
         self.output_transform = nn.Linear(dims[-1], out_dim)
         if embed_dim != slot_dim:
-            raise ValueError(f"pos_embed 'add' needs embed_dim == slot_dim, got {embed_dim}, {slot_dim}")
+            raise ValueError(
+                f"pos_embed 'add' needs embed_dim == slot_dim, got {embed_dim}, {slot_dim}"
+            )
 
     def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
         pos = self.pos_emb.expand(len(slots), -1, -1)
@@ -157,13 +191,27 @@ class Videosaur(nn.Module):
         self.sim_temperature, self.featrec_weight = sim_temperature, featrec_weight
         self.initializer = build_initializer(init, n_slots, slot_dim)
         self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
-        self.corrector = SlotAttention(proj_dim, slot_dim, hidden_dim=mlp_hidden, iters=iters,
-                                       straight_through=straight_through)  # fmt: skip
-        self.predictor = Transformer(slot_dim, predictor_layers, predictor_heads, predictor_hidden,
-                                     logit_scale=logit_scale)  # fmt: skip
-        self.decoder = SlotMixerDecoder(slot_dim, out_dim or feat_dim + n_patches, slot_dim, n_patches,
-                                        allocator_layers, predictor_heads, decoder_hidden, logit_scale,
-                                        renderer_dims)  # fmt: skip
+        self.corrector = SlotAttention(
+            proj_dim,
+            slot_dim,
+            hidden_dim=mlp_hidden,
+            iters=iters,
+            straight_through=straight_through,
+        )
+        self.predictor = Transformer(
+            slot_dim, predictor_layers, predictor_heads, predictor_hidden, logit_scale=logit_scale
+        )
+        self.decoder = SlotMixerDecoder(
+            slot_dim,
+            out_dim or feat_dim + n_patches,
+            slot_dim,
+            n_patches,
+            allocator_layers,
+            predictor_heads,
+            decoder_hidden,
+            logit_scale,
+            renderer_dims,
+        )
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
 
@@ -172,7 +220,10 @@ class Videosaur(nn.Module):
         return (features - self.feature_mean) / self.feature_std
 
     def step(
-        self, features: torch.Tensor, state: torch.Tensor | None, generator: torch.Generator | None = None
+        self,
+        features: torch.Tensor,
+        state: torch.Tensor | None,
+        generator: torch.Generator | None = None,
     ) -> dict[str, torch.Tensor]:
         """One frame: (B, N, D) raw features, predicted slots of t-1 (B, K, S) or None ->
         {"slots", "masks" (B, K, N), "predicted" (the next frame's initial slots)}."""
@@ -180,7 +231,9 @@ class Videosaur(nn.Module):
         out = self.corrector(init, self.project(self.normalize(features)))
         return {**out, "predicted": self.predictor(out["slots"])}
 
-    def forward(self, clip: torch.Tensor, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self, clip: torch.Tensor, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
         """(B, T, N, D) raw -> slots (B, T, K, S), masks and decoder_masks (B, T, K, N),
         reconstruction (B, T, N, D), affinity logits (B, T, N, N)."""
         state, steps = None, []
@@ -191,11 +244,19 @@ class Videosaur(nn.Module):
         slots = torch.stack([s["slots"] for s in steps], 1)
         b, t, k, s = slots.shape
         dec = self.decoder(slots.reshape(b * t, k, s))
-        recon, logits = dec["reconstruction"].reshape(b, t, self.n_patches, -1).split(
-            (self.feat_dim, self.n_patches), dim=-1)  # fmt: skip
-        return {"slots": slots, "masks": torch.stack([s["masks"] for s in steps], 1),
-                "decoder_masks": dec["masks"].reshape(b, t, k, -1), "reconstruction": recon,
-                "affinity_logits": logits, "target": self.normalize(clip)}  # fmt: skip
+        recon, logits = (
+            dec["reconstruction"]
+            .reshape(b, t, self.n_patches, -1)
+            .split((self.feat_dim, self.n_patches), dim=-1)
+        )
+        return {
+            "slots": slots,
+            "masks": torch.stack([s["masks"] for s in steps], 1),
+            "decoder_masks": dec["masks"].reshape(b, t, k, -1),
+            "reconstruction": recon,
+            "affinity_logits": logits,
+            "target": self.normalize(clip),
+        }
 
     def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
         """(B, T, N, D) clips -> temporal similarity CE + featrec_weight * feature MSE."""
@@ -205,4 +266,9 @@ class Videosaur(nn.Module):
         mse = (out["reconstruction"] - out["target"]).pow(2).mean()
         loss = timesim + self.featrec_weight * mse
         peak = float(out["decoder_masks"].detach().max(dim=2).values.mean())
-        return loss, {"loss": loss.item(), "timesim": timesim.item(), "mse": mse.item(), "mask_max": peak}
+        return loss, {
+            "loss": loss.item(),
+            "timesim": timesim.item(),
+            "mse": mse.item(),
+            "mask_max": peak,
+        }

@@ -9,6 +9,15 @@ import pipeline.encoders.families  # noqa: F401
 from pipeline.encoders.base import ENCODERS, KINDS, EncoderOptions, build_encoder
 
 FRAMES = np.random.default_rng(0).integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)
+SEG = np.random.default_rng(1).integers(0, 5, (2, 96, 128), dtype=np.uint8)
+
+
+def run(encoder, frames):
+    """`encode` as the encode stage calls it: a fresh stream per frame for stateful encoders, the
+    segmentation map for encoders that read it."""
+    seg = SEG[: len(frames)] if encoder.needs_segmentation else None
+    encoder.reset(len(frames))
+    return encoder.encode(frames, seg)
 
 
 @pytest.fixture(scope="module", params=ENCODERS.names())
@@ -17,7 +26,7 @@ def random_encoder(request):
 
 
 def test_output_matches_declared_token_shape(random_encoder):
-    out = random_encoder.encode(FRAMES)
+    out = run(random_encoder, FRAMES)
     assert out.shape == (2, *random_encoder.token_shape)
     assert out.dtype == np.float32 and np.isfinite(out).all()
     assert random_encoder.kind in KINDS
@@ -26,17 +35,27 @@ def test_output_matches_declared_token_shape(random_encoder):
 
 
 def test_deterministic_and_frozen(random_encoder):
-    np.testing.assert_array_equal(random_encoder.encode(FRAMES), random_encoder.encode(FRAMES))
-    network = random_encoder.network
-    assert not network.training
-    assert not any(p.requires_grad for p in network.parameters())
+    np.testing.assert_array_equal(run(random_encoder, FRAMES), run(random_encoder, FRAMES))
+    for network in _modules(random_encoder):
+        assert not network.training
+        assert not any(p.requires_grad for p in network.parameters())
     assert random_encoder.weights_sha256 == "random-init"
+
+
+def _modules(encoder):
+    import torch
+
+    return [v for v in vars(encoder).values() if isinstance(v, torch.nn.Module)]
 
 
 def test_frames_are_independent_in_a_batch(random_encoder):
     """A frame's tokens do not depend on the other frames of its batch (eval-mode norms)."""
-    both = random_encoder.encode(FRAMES)
-    alone = random_encoder.encode(FRAMES[1:])
+    if random_encoder.kind == "slots" and not random_encoder.needs_segmentation:
+        pytest.skip("slot initialisation (random queries, k-means seeds) is drawn per batch")
+    both = run(random_encoder, FRAMES)
+    alone = run(random_encoder, FRAMES[1:])
+    if random_encoder.needs_segmentation:
+        alone = random_encoder.encode(FRAMES[1:], SEG[1:])
     np.testing.assert_allclose(both[1:], alone, rtol=1e-4, atol=1e-4)
 
 

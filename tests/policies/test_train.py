@@ -102,7 +102,7 @@ def test_wrong_feature_store_is_refused(tiny_store, features, tmp_path):
     with pytest.raises(StoreError, match="name='efficientnet_lite0', but 'efficientnet_lite0_dense'"):
         fit_policy(Params(encoders={"efficientnet_lite0_dense": OPTIONS}, train=TRAIN),
                    "efficientnet_lite0_dense", 0, tiny_store, features, tmp_path / "w", progress=False)  # fmt: skip
-    with pytest.raises(ValueError, match="not under `encoders:`"):
+    with pytest.raises(ValueError, match="neither under `encoders:`"):
         fit_policy(params(), "resnet50", 0, tiny_store, features, tmp_path / "w", progress=False)
 
 

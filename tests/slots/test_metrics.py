@@ -7,10 +7,7 @@ import pytest
 
 from pipeline.slots.metrics import adjusted_rand_index, fg_ari, mbo, segmentation_scores
 
-TRUE = np.array([[[0, 0, 1, 1],
-                  [0, 0, 1, 1],
-                  [2, 2, 3, 3],
-                  [2, 2, 3, 3]]])  # fmt: skip
+TRUE = np.array([[[0, 0, 1, 1], [0, 0, 1, 1], [2, 2, 3, 3], [2, 2, 3, 3]]])
 
 
 def test_perfect_and_relabelled_masks_score_one():

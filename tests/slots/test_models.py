@@ -15,8 +15,17 @@ B, N, D, K, S = 3, 16, 12, 4, 32
 
 
 def small(model: str, **kw) -> PretrainConfig:
-    return PretrainConfig(model=model, n_slots=K, slot_dim=S, feature_dim=16, decoder_hidden=32,
-                          predictor_hidden=32, steps=10, warmup_steps=1, **kw)  # fmt: skip
+    return PretrainConfig(
+        model=model,
+        n_slots=K,
+        slot_dim=S,
+        feature_dim=16,
+        decoder_hidden=32,
+        predictor_hidden=32,
+        steps=10,
+        warmup_steps=1,
+        **kw,
+    )
 
 
 @pytest.fixture
@@ -75,7 +84,9 @@ def test_a_few_steps_on_a_fixed_batch_lower_the_loss(model):
         opt.step()
     last = net.loss(batch)[1]
     assert last["mse"] < 0.8 * first["mse"]
-    assert last["loss"] < 0.97 * first["loss"]  # VIDEOSAUR's CE is bounded below by the target entropy
+    assert (
+        last["loss"] < 0.97 * first["loss"]
+    )  # VIDEOSAUR's CE is bounded below by the target entropy
     assert {"loss", "mse", "mask_max"} <= set(logs)
 
 
@@ -88,7 +99,7 @@ def test_checkpoint_round_trip_is_bit_exact(tmp_path, model):
     save_checkpoint(net, cfg, {"name": "test"}, tmp_path)
     again, cfg2, meta = load_checkpoint(tmp_path)
     assert cfg2 == cfg and meta["backbone"] == {"name": "test"}
-    for (k, a), (k2, b) in zip(net.state_dict().items(), again.state_dict().items()):
+    for (k, a), (k2, b) in zip(net.state_dict().items(), again.state_dict().items(), strict=False):
         assert k == k2 and torch.equal(a, b), k
     x = torch.randn(2, 3, N, D)
     g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
@@ -124,13 +135,16 @@ def test_straight_through_reaches_learned_queries(features):
     assert net.initializer.slots.grad is not None and net.initializer.slots.grad.abs().sum() > 0
 
 
-@pytest.mark.parametrize("bad,match", [
-    ({"n_slots": 0}, "n_slots must be positive"),
-    ({"holdout_fraction": 1.0}, "holdout_fraction"),
-    ({"warmup_steps": 5000, "steps": 100}, "warmup_steps"),
-    ({"backbone": "efficientnet_lite0", "feature_stride": 14}, "feature_stride"),
-    ({"model": "videosaur", "clip_len": 1}, "clip_len"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        ({"n_slots": 0}, "n_slots must be positive"),
+        ({"holdout_fraction": 1.0}, "holdout_fraction"),
+        ({"warmup_steps": 5000, "steps": 100}, "warmup_steps"),
+        ({"backbone": "efficientnet_lite0", "feature_stride": 14}, "feature_stride"),
+        ({"model": "videosaur", "clip_len": 1}, "clip_len"),
+    ],
+)
 def test_config_refuses_bad_values(bad, match):
     with pytest.raises(ValueError, match=match):
         PretrainConfig(**bad)
@@ -139,8 +153,16 @@ def test_config_refuses_bad_values(bad, match):
 def test_paper_settings_and_unknown_keys():
     from pipeline.config import ConfigError, from_mapping
 
-    assert (PAPER.n_slots, PAPER.slot_dim, PAPER.iters, PAPER.batch_size, PAPER.steps) == (10, 128, 3, 128, 100_000)
+    assert (PAPER.n_slots, PAPER.slot_dim, PAPER.iters, PAPER.batch_size, PAPER.steps) == (
+        10,
+        128,
+        3,
+        128,
+        100_000,
+    )
     with pytest.raises(ConfigError, match="allowed keys"):
         from_mapping(PretrainConfig, {"n_slot": 3})
-    cfg = from_mapping(PretrainConfig, {"sources": [{"path": "a", "weight": 2}], "model": "videosaur"})
+    cfg = from_mapping(
+        PretrainConfig, {"sources": [{"path": "a", "weight": 2}], "model": "videosaur"}
+    )
     assert cfg.sources[0].weight == 2.0 and cfg.frames_per_sample == 3

@@ -5,6 +5,7 @@ from pipeline.encoders.families import (  # noqa: F401
     efficientnet_lite0,
     r3m,
     resnet,
+    slots,
     theia,
     vc1,
 )

@@ -28,6 +28,15 @@ from pipeline.encoders.torch_encoder import freeze
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
+NAMES = (
+    "kmeans_slots",
+    "oracle_slots",
+    "dinosaur",
+    "videosaur",
+    "dinosaur_dinov2",
+    "videosaur_dinov2",
+)
+"""Every encoder this module registers (contract tests run over all of them)."""
 
 
 class SlotEncoder:
@@ -37,8 +46,16 @@ class SlotEncoder:
     needs_segmentation = False
     stateful = False
 
-    def __init__(self, name: str, backbone: Any, n_slots: int, dim: int, network: nn.Module,
-                 weights_sha256: str, describe: dict[str, Any]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        name: str,
+        backbone: Any,
+        n_slots: int,
+        dim: int,
+        network: nn.Module,
+        weights_sha256: str,
+        describe: dict[str, Any],
+    ) -> None:
         self.name, self.backbone, self.n_slots = name, backbone, n_slots
         self.token_shape = (n_slots, dim)
         self.mask_shape = (n_slots, *backbone.grid)
@@ -53,14 +70,18 @@ class SlotEncoder:
         """(B, H, W, 3) uint8 [+ (B, H, W) ids] -> (B, K, D) float32."""
         return self.encode_with_masks(frames, seg)[0]
 
-    def encode_with_masks(self, frames: np.ndarray, seg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def encode_with_masks(
+        self, frames: np.ndarray, seg: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """-> tokens (B, K, D) float32 and masks (B, K, h, w) float32 on the patch grid."""
         with torch.inference_mode():
             features = self.backbone(frames)
             tokens, masks = self._slots(features, seg)
         return tokens.float().numpy(), masks.reshape(len(frames), *self.mask_shape).float().numpy()
 
-    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+    def _slots(
+        self, features: torch.Tensor, seg: np.ndarray | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         raise NotImplementedError
 
 
@@ -79,13 +100,17 @@ def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
     dist = torch.cdist(x, x[torch.arange(b), first][:, None]).squeeze(-1)
     for _ in range(1, k):
         picks.append(dist.argmax(1))
-        dist = torch.minimum(dist, torch.cdist(x, x[torch.arange(b), picks[-1]][:, None]).squeeze(-1))
+        dist = torch.minimum(
+            dist, torch.cdist(x, x[torch.arange(b), picks[-1]][:, None]).squeeze(-1)
+        )
     centers = torch.stack([x[torch.arange(b), p] for p in picks], 1)
     for _ in range(iters):
         assign = torch.cdist(x, centers).argmin(-1)
         onehot = torch.nn.functional.one_hot(assign, k).float()
         count = onehot.sum(1)[..., None]
-        centers = torch.where(count > 0, torch.einsum("bnk,bnd->bkd", onehot, x) / count.clamp_min(1), centers)
+        centers = torch.where(
+            count > 0, torch.einsum("bnk,bnd->bkd", onehot, x) / count.clamp_min(1), centers
+        )
     assign = torch.cdist(x, centers).argmin(-1)
     sizes = torch.nn.functional.one_hot(assign, k).sum(1)
     rank = torch.argsort(torch.argsort(-sizes, dim=1, stable=True), dim=1)
@@ -94,11 +119,20 @@ def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
 
 class KMeansSlots(SlotEncoder):
     def __init__(self, backbone: Any, n_slots: int, iters: int) -> None:
-        super().__init__("kmeans_slots", backbone, n_slots, backbone.dim, backbone.network,
-                         backbone.weights_sha256, {"kmeans_iters": iters})  # fmt: skip
+        super().__init__(
+            "kmeans_slots",
+            backbone,
+            n_slots,
+            backbone.dim,
+            backbone.network,
+            backbone.weights_sha256,
+            {"kmeans_iters": iters},
+        )
         self.iters = iters
 
-    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+    def _slots(
+        self, features: torch.Tensor, seg: np.ndarray | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         assign = kmeans(torch.nn.functional.normalize(features, dim=-1), self.n_slots, self.iters)
         masks = torch.nn.functional.one_hot(assign, self.n_slots).permute(0, 2, 1).float()
         return pool(features, masks), masks
@@ -111,17 +145,30 @@ class OracleSlots(SlotEncoder):
         if n_slots < 2:
             raise ValueError(f"oracle slots need at least 2 slots (robot, table), got {n_slots}")
         self.ids = [2, 1, *range(3, n_slots + 1)]  # robot, table, then objects and distractors
-        super().__init__("oracle_slots", backbone, n_slots, backbone.dim, backbone.network,
-                         backbone.weights_sha256, {"slot_entities": ["robot", "table", "entity ids 3.."]})  # fmt: skip
+        super().__init__(
+            "oracle_slots",
+            backbone,
+            n_slots,
+            backbone.dim,
+            backbone.network,
+            backbone.weights_sha256,
+            {"slot_entities": ["robot", "table", "entity ids 3.."]},
+        )
 
-    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+    def _slots(
+        self, features: torch.Tensor, seg: np.ndarray | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         from pipeline.slots.data import entity_fractions, seg_to_input
 
         if seg is None:
-            raise ValueError("oracle_slots needs the segmentation map (render the demos with segmentation: true)")
+            raise ValueError(
+                "oracle_slots needs the segmentation map (render the demos with segmentation: true)"
+            )
         if len(seg) != len(features):
             raise ValueError(f"{len(features)} frames but {len(seg)} segmentation maps")
-        fractions = entity_fractions(seg_to_input(seg, self.backbone.preprocess), self.ids, self.backbone.grid)
+        fractions = entity_fractions(
+            seg_to_input(seg, self.backbone.preprocess), self.ids, self.backbone.grid
+        )
         masks = fractions.flatten(2)
         return pool(features, masks), masks
 
@@ -129,12 +176,22 @@ class OracleSlots(SlotEncoder):
 class LearnedSlots(SlotEncoder):
     """DINOSAUR (per frame) or VIDEOSAUR (stateful across frames) over the backbone's grid."""
 
-    def __init__(self, name: str, backbone: Any, model: nn.Module, sha: str, video: bool, masks: str,
-                 describe: dict[str, Any]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        name: str,
+        backbone: Any,
+        model: nn.Module,
+        sha: str,
+        video: bool,
+        masks: str,
+        describe: dict[str, Any],
+    ) -> None:
         if masks not in ("decoder", "grouping"):
             raise ValueError(f"masks must be 'decoder' or 'grouping', got {masks!r}")
         slot_dim = model.initializer.dim
-        super().__init__(name, backbone, model.n_slots, slot_dim, model, sha, {**describe, "masks": masks})
+        super().__init__(
+            name, backbone, model.n_slots, slot_dim, model, sha, {**describe, "masks": masks}
+        )
         self.model, self.video, self.masks = model, video, masks
         self.stateful = video
         self._state: torch.Tensor | None = None
@@ -145,22 +202,30 @@ class LearnedSlots(SlotEncoder):
         self._state, self._streams = None, n_streams
         self._generator.manual_seed(0)
 
-    def _slots(self, features: torch.Tensor, seg: np.ndarray | None) -> tuple[torch.Tensor, torch.Tensor]:
+    def _slots(
+        self, features: torch.Tensor, seg: np.ndarray | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         if not self.video:
             out = self.model.group(features, generator=self._generator.manual_seed(0))
         else:
             if self._state is not None and len(self._state) != len(features):
-                raise ValueError(f"{len(self._state)} streams are running, got {len(features)} frames; call reset")
+                raise ValueError(
+                    f"{len(self._state)} streams are running, got {len(features)} frames; call reset"
+                )
             out = self.model.step(features, self._state, self._generator)
             self._state = out["predicted"]
-        masks = self.model.decoder(out["slots"])["masks"] if self.masks == "decoder" else out["masks"]
+        masks = (
+            self.model.decoder(out["slots"])["masks"] if self.masks == "decoder" else out["masks"]
+        )
         return out["slots"], masks
 
 
 def _backbone(name: str, stride: int, size: int, options: EncoderOptions) -> Any:
     from pipeline.slots.data import build_backbone
 
-    return build_backbone(name, stride, size, options.extra.get("backbone_weights"), options.random_init)
+    return build_backbone(
+        name, stride, size, options.extra.get("backbone_weights"), options.random_init
+    )
 
 
 def _lite0(options: EncoderOptions) -> Any:
@@ -171,8 +236,11 @@ def _lite0(options: EncoderOptions) -> Any:
 @ENCODERS.register("kmeans_slots")
 def kmeans_slots(options: EncoderOptions) -> KMeansSlots:
     """Slots: per-frame k-means of Lite0 stride-16 patch features (K=8), mask-pooled (112-d)."""
-    return KMeansSlots(_lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)),
-                       int(options.extra.get("iters", 10)))  # fmt: skip
+    return KMeansSlots(
+        _lite0(options),
+        int(options.extra.get("slots", DEFAULT_SLOTS)),
+        int(options.extra.get("iters", 10)),
+    )
 
 
 @ENCODERS.register("oracle_slots")
@@ -184,7 +252,9 @@ def oracle_slots(options: EncoderOptions) -> OracleSlots:
 def _checkpoint_folder(options: EncoderOptions) -> Path:
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
-        raise ValueError("a trained slot model needs extra: {checkpoint: <folder of manirep pretrain>}")
+        raise ValueError(
+            "a trained slot model needs extra: {checkpoint: <folder of manirep pretrain>}"
+        )
     path = Path(path).expanduser()
     return path.parent if path.is_file() else path
 
@@ -197,23 +267,43 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
 
     masks = options.extra.get("masks", "decoder")
     if options.random_init:
-        cfg = PretrainConfig(model="videosaur" if video else "dinosaur", image_size=options.image_size or DEFAULT_SIZE,
-                             n_slots=int(options.extra.get("slots", DEFAULT_SLOTS)))  # fmt: skip
-        backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True)
+        cfg = PretrainConfig(
+            model="videosaur" if video else "dinosaur",
+            image_size=options.image_size or DEFAULT_SIZE,
+            n_slots=int(options.extra.get("slots", DEFAULT_SLOTS)),
+        )
+        backbone = build_backbone(
+            cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True
+        )
         model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
-        return LearnedSlots(name, backbone, model, "random-init", video, masks, {"checkpoint": None})
+        return LearnedSlots(
+            name, backbone, model, "random-init", video, masks, {"checkpoint": None}
+        )
     folder = _checkpoint_folder(options)
     model, cfg, meta = load_checkpoint(folder)
     if cfg.model != ("videosaur" if video else "dinosaur"):
         raise ValueError(f"{folder} holds a {cfg.model} model, not {name}")
     want = meta["backbone"]
-    backbone = build_backbone(want["name"], want["stride"], want["preprocess"]["crop"],
-                              options.extra.get("backbone_weights"))  # fmt: skip
+    backbone = build_backbone(
+        want["name"],
+        want["stride"],
+        want["preprocess"]["crop"],
+        options.extra.get("backbone_weights"),
+    )
     if backbone.weights_sha256 != want["weights_sha256"]:
-        raise ValueError(f"{folder} was trained on backbone weights {want['weights_sha256'][:12]}, "
-                         f"these are {backbone.weights_sha256[:12]}")  # fmt: skip
-    return LearnedSlots(name, backbone, model, sha256_file(folder / WEIGHTS), video, masks,
-                        {"checkpoint": str(folder)})  # fmt: skip
+        raise ValueError(
+            f"{folder} was trained on backbone weights {want['weights_sha256'][:12]}, "
+            f"these are {backbone.weights_sha256[:12]}"
+        )
+    return LearnedSlots(
+        name,
+        backbone,
+        model,
+        sha256_file(folder / WEIGHTS),
+        video,
+        masks,
+        {"checkpoint": str(folder)},
+    )
 
 
 @ENCODERS.register("dinosaur")
@@ -241,23 +331,37 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
 
         cfg = PAPER if video else PAPER.__class__(**{**PAPER.__dict__, "model": "dinosaur"})
         model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
-        return LearnedSlots(name, backbone, model, "random-init", video, options.extra.get("masks", "decoder"), {})
+        return LearnedSlots(
+            name, backbone, model, "random-init", video, options.extra.get("masks", "decoder"), {}
+        )
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
-        raise ValueError(f"{name} needs the released .ckpt (extra.checkpoint); fetch it from the Hugging Face "
-                         "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)")  # fmt: skip
+        raise ValueError(
+            f"{name} needs the released .ckpt (extra.checkpoint); fetch it from the Hugging Face "
+            "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)"
+        )
     model, vit_state = load_released(path, video, n_slots, int(options.extra.get("iters", 3)))
-    backbone = build_backbone("dinov2_vitb14", 14, 224, options.extra.get("backbone_weights"),
-                              random_init=bool(vit_state))  # fmt: skip
+    backbone = build_backbone(
+        "dinov2_vitb14", 14, 224, options.extra.get("backbone_weights"), random_init=bool(vit_state)
+    )
     if vit_state:
         result = backbone.network.vit.load_state_dict(vit_state, strict=False)
         if result.missing_keys:
             raise KeyError(f"{path}: backbone weights lack {result.missing_keys[:5]}...")
     if model.n_patches != backbone.grid[0] * backbone.grid[1]:
-        raise ValueError(f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
-                         f"{backbone.grid[0] * backbone.grid[1]}")  # fmt: skip
-    return LearnedSlots(name, backbone, model, sha256_file(path), video, options.extra.get("masks", "decoder"),
-                        {"checkpoint": str(path), "released": True})  # fmt: skip
+        raise ValueError(
+            f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
+            f"{backbone.grid[0] * backbone.grid[1]}"
+        )
+    return LearnedSlots(
+        name,
+        backbone,
+        model,
+        sha256_file(path),
+        video,
+        options.extra.get("masks", "decoder"),
+        {"checkpoint": str(path), "released": True},
+    )
 
 
 @ENCODERS.register("dinosaur_dinov2")

@@ -1,0 +1,21 @@
+"""Packaged parameter profiles: `tiny` (every stage for real in minutes) and `paper` (the study's
+protocol, for machines with GPUs and hub access). The repository's params.yaml is the default."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+PROFILES_DIR = Path(__file__).parent
+
+
+def profile_names() -> tuple[str, ...]:
+    """Names of the packaged profiles."""
+    return tuple(sorted(p.stem for p in PROFILES_DIR.glob("*.yaml")))
+
+
+def profile_path(name: str) -> Path:
+    """The YAML file of profile `name`; an unknown name lists the known ones."""
+    path = PROFILES_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(f"unknown profile {name!r}; known: {', '.join(profile_names())}")
+    return path

@@ -1,0 +1,64 @@
+# paper: the protocol of Chapin et al. (2025) in MetaWorld, for machines with GPUs and hub access.
+# 10 tasks x 50 expert demonstrations at 224 px; the paper's frozen encoders; BAKU with 8 layers,
+# 4 heads, history 4, chunks of 10; 3 seeds x 50 rollouts per task and condition.
+# Use: manirep profile paper --out params.yaml --force && dvc repro
+render:
+  metaworld:
+    tasks: [assembly, bin-picking, button-press, disassemble, drawer-open, hammer,
+            pick-place-wall, shelf-place, stick-pull, stick-push]
+    demos_per_task: 50
+    cameras: [corner2]
+    resolution: [224, 224]
+    quality: balanced
+    segmentation: true
+    seed: 0
+    max_attempts: 20
+    horizon: 500
+    post_success_steps: 0
+    condition: id
+    pool: train
+    chunk_frames: 32
+    shard_frames: 512
+encoders:
+  resnet50: {dtype: bfloat16}
+  r3m_resnet50: {dtype: bfloat16}
+  dinov2_vitb14: {dtype: bfloat16}
+  dinov2_vitb14_dense: {dtype: bfloat16}
+  vc1_base: {dtype: bfloat16}
+  theia_base_cdiv: {dtype: bfloat16}
+encode:
+  suite: metaworld
+  batch_size: 64
+  threads: 0
+sweep:
+  encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv]
+  seeds: [0, 1, 2]
+train:
+  suite: metaworld
+  history: 4
+  chunk: 10
+  width: 256
+  layers: 8
+  heads: 4
+  head_hidden: 256
+  dropout: 0.1
+  steps: 20000
+  batch_size: 128
+  lr: 0.0001
+  weight_decay: 0.01
+  warmup_steps: 1000
+  val_fraction: 0.1
+  eval_every: 1000
+  checkpoint_every: 2000
+  text_model: all-MiniLM-L6-v2
+  threads: 0
+evaluate:
+  suite: metaworld
+  conditions: [id, distractors-easy, distractors-hard, textures, lighting]
+  episodes_per_task: 50
+  horizon: 500
+  workers: 8
+  videos_per_condition: 2
+  seed: 0
+  aggregate: true
+  check_frames: 4

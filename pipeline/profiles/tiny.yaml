@@ -1,0 +1,47 @@
+# tiny: every stage for real, in a few minutes (the end-to-end smoke test runs this).
+render:
+  metaworld:
+    tasks: [button-press]
+    demos_per_task: 1
+    cameras: [corner2]
+    resolution: [32, 32]
+    chunk_frames: 16
+    shard_frames: 64
+encoders:
+  efficientnet_lite0: {image_size: 32}
+encode: {suite: metaworld, batch_size: 16}
+sweep: {encoders: [efficientnet_lite0, dinosaur], seeds: [0]}
+train:
+  suite: metaworld
+  steps: 5
+  batch_size: 8
+  width: 32
+  layers: 1
+  heads: 2
+  head_hidden: 32
+  history: 2
+  chunk: 4
+  eval_every: 5
+  checkpoint_every: 5
+  val_fraction: 0.0
+evaluate:
+  suite: metaworld
+  conditions: [id]
+  episodes_per_task: 1
+  horizon: 10
+  workers: 0
+  videos_per_condition: 0
+  check_frames: 2
+pretrain:
+  dinosaur:
+    model: dinosaur
+    image_size: 64
+    n_slots: 4
+    slot_dim: 32
+    feature_dim: 32
+    decoder_hidden: 32
+    steps: 4
+    batch_size: 4
+    warmup_steps: 1
+    eval_frames: 8
+    log_every: 2

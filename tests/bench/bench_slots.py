@@ -1,0 +1,77 @@
+"""Slot-model training throughput: steps/s from the feature cache vs the backbone every step.
+
+Run: `pytest tests/bench/bench_slots.py -m bench -s`. Both loops run the same DINOSAUR step
+(batch 32, K=8, Lite0 stride-16 features at 224 px, bf16 autocast, 1 thread); one reads cached
+features, the other runs the frozen backbone on the batch's frames first. Prints the ratio
+(the cache is worth it when the ratio is well above 1), and k-means slot encoding frames/s.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.slots.checkpoint import build_model
+from pipeline.slots.config import PretrainConfig
+from pipeline.slots.data import build_backbone
+
+STEPS, BATCH = 8, 32
+
+
+def _median_step(model, opt, batch_fn, bf16: bool = True) -> float:
+    times = []
+    for _ in range(STEPS):
+        started = time.perf_counter()
+        batch = batch_fn()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, _ = model.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        times.append(time.perf_counter() - started)
+    return statistics.median(times[2:])
+
+
+@pytest.mark.bench
+def test_cached_features_vs_backbone_every_step():
+    torch.set_num_threads(1)
+    backbone = build_backbone("efficientnet_lite0", 16, 224)
+    cfg = PretrainConfig()
+    model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1])
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
+    frames = np.random.default_rng(0).integers(0, 255, (BATCH, 224, 224, 3), dtype=np.uint8)
+    cached = backbone(frames)[:, None].clone()
+    t_cache = _median_step(model, opt, lambda: cached)
+    t_backbone = _median_step(model, opt, lambda: backbone(frames)[:, None])
+    print(
+        f"\nDINOSAUR step, batch {BATCH}, 1 thread: cache {1 / t_cache:.2f} steps/s, "
+        f"backbone every step {1 / t_backbone:.2f} steps/s, ratio {t_backbone / t_cache:.2f}x"
+    )
+    assert t_backbone > t_cache
+
+
+@pytest.mark.bench
+def test_kmeans_slot_encoder_frames_per_second():
+    import pipeline.encoders.families.slots  # noqa: F401
+    from pipeline.encoders.base import ENCODERS, EncoderOptions
+
+    torch.set_num_threads(2)
+    frames = np.random.default_rng(0).integers(0, 255, (BATCH, 128, 128, 3), dtype=np.uint8)
+    timings = {}
+    for name in ("efficientnet_lite0_dense", "kmeans_slots"):
+        import pipeline.encoders.families  # noqa: F401
+
+        encoder = ENCODERS.get(name)(EncoderOptions(image_size=224))
+        encoder.encode(frames[:4])
+        started = time.perf_counter()
+        encoder.encode(frames)
+        timings[name] = BATCH / (time.perf_counter() - started)
+    print(
+        f"\nframes/s at 224 px: dense {timings['efficientnet_lite0_dense']:.1f}, "
+        f"k-means slots {timings['kmeans_slots']:.1f}"
+    )
+    assert timings["kmeans_slots"] > 0.3 * timings["efficientnet_lite0_dense"]

@@ -1,0 +1,87 @@
+"""Robot-video sources, the feature cache and the clip sampler."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.slots.data import (
+    ClipSampler,
+    DemoSource,
+    FeatureCache,
+    build_backbone,
+    split_episodes,
+)
+
+
+@pytest.fixture(scope="module")
+def backbone():
+    return build_backbone("efficientnet_lite0", 16, 64, random_init=True)
+
+
+def test_demo_source_and_cache_is_built_once(tiny_store, backbone, tmp_path):
+    source = DemoSource(tiny_store, "corner2")
+    assert source.has_seg and source.lengths.sum() == source.store.n_frames
+    cache = FeatureCache.build([source], backbone, tmp_path, batch=16, progress=False)
+    assert cache.features.shape == (source.store.n_frames, 16, 112)
+    expected = backbone(source.frames(slice(3, 5))).numpy().astype(np.float16)
+    np.testing.assert_array_equal(cache.features[3:5], expected)
+    again = FeatureCache.build([source], backbone, tmp_path, progress=False)
+    assert again.meta == cache.meta and len(list(tmp_path.glob("*.npy"))) == 1
+    other = DemoSource(tiny_store, "gripperPOV")
+    assert FeatureCache.key([other], backbone) != FeatureCache.key([source], backbone)
+
+
+def test_clip_sampler_stays_inside_episodes_and_follows_weights(tiny_store, backbone, tmp_path):
+    a, b = DemoSource(tiny_store, "corner2"), DemoSource(tiny_store, "gripperPOV")
+    cache = FeatureCache.build([a, b], backbone, tmp_path, progress=False)
+    eps = [np.arange(len(a.starts))] * 2
+    sampler = ClipSampler(cache, [a, b], eps, [3.0, 1.0], clip_len=3, step=2, seed=0)
+    rows = sampler.rows(400)
+    assert (np.diff(rows, axis=1) == 2).all()
+    n = int(a.lengths.sum())
+    from_a = rows[:, 0] < n
+    assert 0.65 < from_a.mean() < 0.85  # weight 3:1
+    episode_of = np.searchsorted(np.concatenate([a.starts, n + b.starts]), rows, side="right")
+    assert (episode_of == episode_of[:, :1]).all()  # a clip never crosses an episode boundary
+    assert sampler.sample(4).shape == (4, 3, 16, 112)
+
+
+def test_split_holds_out_whole_episodes():
+    train, held = split_episodes(10, 0.2, seed=0)
+    assert len(held) == 2 and not set(train) & set(held) and len(train) + len(held) == 10
+
+
+def test_lerobot_source_reads_frames_and_episodes(tmp_path):
+    pytest.importorskip("lerobot")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from pipeline.slots.data import LeRobotSource
+
+    root = tmp_path / "lr_tiny"
+    features = {
+        "observation.images.cam": {
+            "dtype": "image",
+            "shape": (16, 20, 3),
+            "names": ["height", "width", "channels"],
+        },
+        "action": {"dtype": "float32", "shape": (2,), "names": None},
+    }
+    ds = LeRobotDataset.create(
+        "local/lr_tiny", fps=10, root=root, robot_type="test", use_videos=False, features=features
+    )
+    rng = np.random.default_rng(0)
+    written = []
+    for length in (4, 3):
+        for _ in range(length):
+            frame = rng.integers(0, 255, (16, 20, 3), dtype=np.uint8)
+            written.append(frame)
+            ds.add_frame(
+                {"observation.images.cam": frame, "action": np.zeros(2, np.float32), "task": "t"}
+            )
+        ds.save_episode()
+    ds.finalize()
+    source = LeRobotSource(root)
+    assert list(source.starts) == [0, 4] and list(source.lengths) == [4, 3]
+    np.testing.assert_array_equal(source.frames(slice(2, 6)), np.stack(written[2:6]))
+    assert source.seg(slice(0, 1)) is None

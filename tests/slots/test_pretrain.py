@@ -1,0 +1,74 @@
+"""The pretrain command end to end on the tiny demo store (a few steps)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from pipeline.slots.cli import app
+
+SECTION = {
+    "image_size": 64,
+    "steps": 4,
+    "warmup_steps": 1,
+    "log_every": 2,
+    "batch_size": 4,
+    "eval_frames": 6,
+    "n_slots": 4,
+    "decoder_hidden": 32,
+    "predictor_hidden": 32,
+}
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+def test_pretrain_writes_every_output(tiny_store, tmp_path, model):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"pretrain": {"tiny": {**SECTION, "model": model}}}))
+    out, metrics = tmp_path / "model", tmp_path / "metrics.json"
+    result = CliRunner().invoke(
+        app,
+        [
+            "--name",
+            "tiny",
+            "--params",
+            str(params),
+            "--demos",
+            str(tiny_store),
+            "--out",
+            str(out),
+            "--metrics",
+            str(metrics),
+            "--cache",
+            str(tmp_path / "cache"),
+            "--no-progress",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    for name in ("model.safetensors", "config.json", "loss.csv", "loss.json", "masks.png"):
+        assert (out / name).is_file(), name
+    scores = json.loads(metrics.read_text())
+    for method in ("learned", "random", "kmeans", "oracle"):
+        assert {"fg_ari", "mbo"} <= set(scores[method])
+    assert scores["oracle"]["mbo"] > scores["random"]["mbo"]
+    curve = json.loads((out / "loss.json").read_text())
+    assert [row["step"] for row in curve] == [2, 4]
+
+    import numpy as np
+
+    import pipeline.encoders.families.slots  # noqa: F401
+    from pipeline.encoders.base import ENCODERS, EncoderOptions
+
+    encoder = ENCODERS.get(model)(EncoderOptions(extra={"checkpoint": str(out)}))
+    encoder.reset(1)
+    tokens, masks = encoder.encode_with_masks(np.zeros((1, 48, 64, 3), np.uint8))
+    assert tokens.shape == (1, *encoder.token_shape) and masks.shape == (1, *encoder.mask_shape)
+
+
+def test_unknown_section_is_a_clear_error(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"pretrain": {"a": {}}}))
+    result = CliRunner().invoke(app, ["--name", "b", "--params", str(params)])
+    assert result.exit_code == 2 and "no pretrain.b section" in result.output
