@@ -223,3 +223,8 @@ stages:
         - data/features/${encode.suite}/${key}.zarr
       metrics:
         - data/metrics/encode/${encode.suite}/${key}.json
+
+plots:
+  - data/models/slots/dinosaur/loss.csv:
+      x: step
+      y: loss

@@ -22,6 +22,11 @@ encoders:
     image_size: 96
   efficientnet_lite0_dense:
     image_size: 96    # a 6x6 grid of 112-d cells
+  # object-centric references over the same backbone's stride-16 map (14x14 at 224 px)
+  kmeans_slots:
+    image_size: 224
+  oracle_slots:       # features pooled inside MuJoCo's ground-truth masks: the bound for slots
+    image_size: 224
 
 encode:
   suite: metaworld
@@ -30,8 +35,34 @@ encode:
 
 # The policies trained and evaluated: encoders x seeds, plus the blind baseline for each seed.
 sweep:
-  encoders: [efficientnet_lite0, efficientnet_lite0_dense]
+  encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
+
+# Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
+# also an encoder of the same name (its checkpoint is data/models/slots/<name>).
+pretrain:
+  dinosaur:
+    model: dinosaur
+    image_size: 224
+    n_slots: 8
+    steps: 3200
+    schedule_steps: 100000   # a nearly constant rate: with decay to 0 the masks never split
+    batch_size: 32
+    lr: 0.0004
+    warmup_steps: 100
+    log_every: 50
+  videosaur:
+    model: videosaur
+    image_size: 224
+    n_slots: 8
+    steps: 3000
+    schedule_steps: 100000
+    batch_size: 32
+    lr: 0.0004
+    warmup_steps: 100
+    clip_len: 3
+    frame_step: 2
+    log_every: 50
 
 train:
   suite: metaworld
