@@ -50,14 +50,25 @@ def write_metrics(path: Path | None, metrics: dict[str, Any]) -> None:
 @app.command()
 @clear_errors
 def render(
-    suite: Annotated[str, typer.Option(help="Suite whose `render.<suite>` section to use.")] = "metaworld",
+    suite: Annotated[
+        str, typer.Option(help="Suite whose `render.<suite>` section to use.")
+    ] = "metaworld",
     params: ParamsOption = Path("params.yaml"),
-    out: Annotated[Path | None, typer.Option(help="Store path [default: data/demos/<suite>].")] = None,
-    previews: Annotated[
-        Path | None, typer.Option(help="Folder for one contact sheet per task [default: data/previews/<suite>].")
+    out: Annotated[
+        Path | None, typer.Option(help="Store path [default: data/demos/<suite>].")
     ] = None,
-    metrics: Annotated[Path | None, typer.Option(help="Where to write the run summary JSON.")] = None,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing store once the new one is done.")] = False,
+    previews: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder for one contact sheet per task [default: data/previews/<suite>]."
+        ),
+    ] = None,
+    metrics: Annotated[
+        Path | None, typer.Option(help="Where to write the run summary JSON.")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option(help="Replace an existing store once the new one is done.")
+    ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Render scripted-expert demonstrations into a demo store (resumes an interrupted run)."""
@@ -75,7 +86,9 @@ def render(
         raise ValueError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
     out = out or Path("data/demos") / suite
     check_request(suite, cfg[suite])  # unknown tasks and cameras fail before any env is built
-    summary = render_demos(suite, cfg[suite], out, scenes_for(suite, cfg[suite]), overwrite, progress)
+    summary = render_demos(
+        suite, cfg[suite], out, scenes_for(suite, cfg[suite]), overwrite, progress
+    )
     sheets = write_contact_sheets(DemoStore(out), previews or Path("data/previews") / suite)
     typer.echo(
         f"{summary.episodes} episodes ({summary.rendered_episodes} rendered now), "
@@ -97,14 +110,23 @@ def scenes_for(suite: str, cfg: Any) -> Any:
 @app.command()
 @clear_errors
 def encode(
-    encoder: Annotated[str, typer.Option(help="A name under `encoders:` or `pretrain:` in the params file.")],
+    encoder: Annotated[
+        str, typer.Option(help="A name under `encoders:` or `pretrain:` in the params file.")
+    ],
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<encode.suite>].")] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr].")
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo store [default: data/demos/<encode.suite>].")
     ] = None,
-    metrics: Annotated[Path | None, typer.Option(help="Where to write the run summary JSON.")] = None,
-    overwrite: Annotated[bool, typer.Option(help="Replace an existing store once the new one is done.")] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr]."),
+    ] = None,
+    metrics: Annotated[
+        Path | None, typer.Option(help="Where to write the run summary JSON.")
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option(help="Replace an existing store once the new one is done.")
+    ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
@@ -132,10 +154,20 @@ def train(
     encoder: Annotated[str, typer.Option(help="An encoder under `train.encoders`, or `blind`.")],
     seed: Annotated[int, typer.Option(help="Training seed (one of `train.seeds`).")] = 0,
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")] = None,
-    features: Annotated[Path | None, typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr].")] = None,
-    out: Annotated[Path | None, typer.Option(help="Output folder [default: data/models/policy/<suite>/<encoder>/<seed>].")] = None,
-    metrics: Annotated[Path | None, typer.Option(help="Where to write the final metrics JSON.")] = None,
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")
+    ] = None,
+    features: Annotated[
+        Path | None,
+        typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr]."),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output folder [default: data/models/policy/<suite>/<encoder>/<seed>]."),
+    ] = None,
+    metrics: Annotated[
+        Path | None, typer.Option(help="Where to write the final metrics JSON.")
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing trained policy.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
@@ -153,13 +185,24 @@ def train(
 @app.command()
 @clear_errors
 def evaluate(
-    encoder: Annotated[str, typer.Option(help="An encoder under `sweep.encoders`, `blind`, or `expert`.")],
+    encoder: Annotated[
+        str, typer.Option(help="An encoder under `sweep.encoders`, `blind`, or `expert`.")
+    ],
     seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")] = None,
-    policy: Annotated[Path | None, typer.Option(help="Policy checkpoint folder [default: the train stage's].")] = None,
-    out: Annotated[Path | None, typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>].")] = None,
-    metrics: Annotated[Path | None, typer.Option(help="Where to write the summary JSON for DVC.")] = None,
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")
+    ] = None,
+    policy: Annotated[
+        Path | None, typer.Option(help="Policy checkpoint folder [default: the train stage's].")
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
+    ] = None,
+    metrics: Annotated[
+        Path | None, typer.Option(help="Where to write the summary JSON for DVC.")
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing evaluation.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
@@ -181,8 +224,12 @@ def evaluate(
 @clear_errors
 def gallery(
     out: Annotated[Path, typer.Option(help="The PNG to write.")] = Path("gallery.png"),
-    tasks: Annotated[str, typer.Option(help="Comma-separated tasks (rows).")] = "button-press,drawer-open,hammer",
-    conditions: Annotated[str, typer.Option(help="Comma-separated conditions (columns); all when empty.")] = "",
+    tasks: Annotated[
+        str, typer.Option(help="Comma-separated tasks (rows).")
+    ] = "button-press,drawer-open,hammer",
+    conditions: Annotated[
+        str, typer.Option(help="Comma-separated conditions (columns); all when empty.")
+    ] = "",
     camera: Annotated[str, typer.Option(help="The camera to show.")] = "corner2",
     size: Annotated[int, typer.Option(min=16, help="Image size in pixels.")] = 160,
     pool: Annotated[str, typer.Option(help="Value pool: train or eval.")] = "eval",
@@ -201,10 +248,16 @@ def gallery(
 @clear_errors
 def report(
     params: ParamsOption = Path("params.yaml"),
-    evals: Annotated[Path | None, typer.Option(help="Evaluations [default: data/eval/<suite>].")] = None,
+    evals: Annotated[
+        Path | None, typer.Option(help="Evaluations [default: data/eval/<suite>].")
+    ] = None,
     out: Annotated[Path, typer.Option(help="Report folder.")] = Path("data/report"),
-    slot_galleries: Annotated[Path, typer.Option(help="Folder searched for slot mask galleries (*/gallery.png).")] = Path("data/models/slots"),
-    metrics: Annotated[Path | None, typer.Option(help="Where to write the headline metrics JSON.")] = None,
+    slot_galleries: Annotated[
+        Path, typer.Option(help="Folder searched for slot mask galleries (*/gallery.png).")
+    ] = Path("data/models/slots"),
+    metrics: Annotated[
+        Path | None, typer.Option(help="Where to write the headline metrics JSON.")
+    ] = None,
 ) -> None:
     """Tables in the paper's layout, bar charts and galleries, as Markdown and offline HTML."""
     from pipeline.config import load_params
@@ -218,7 +271,9 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     camera = render.cameras[0]
     settings = RenderSettings((camera,), 128, 128, "fast")
-    gallery = condition_gallery(render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png")
+    gallery = condition_gallery(
+        render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png"
+    )
     images = [gallery, *sorted(slot_galleries.glob("*/gallery.png"))]
     result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}")
     typer.echo(f"report -> {out / 'report.html'}")
@@ -241,7 +296,9 @@ def profile(
     source = profile_path(name)
     load_params(source)
     if out.exists() and not force:
-        raise FileExistsError(f"{out} exists; pass --force to replace it (commit it first to keep it)")
+        raise FileExistsError(
+            f"{out} exists; pass --force to replace it (commit it first to keep it)"
+        )
     shutil.copyfile(source, out)
     typer.echo(f"{name} profile -> {out}")
 
@@ -289,7 +346,9 @@ def info(store: Annotated[Path, typer.Argument(help="A demo store.")]) -> None:
 
     demos = DemoStore(store)
     request = demos.request
-    typer.echo(f"{store}: {demos.n_episodes} episodes, {demos.n_frames} steps, schema {demos.attrs['schema']}")
+    typer.echo(
+        f"{store}: {demos.n_episodes} episodes, {demos.n_frames} steps, schema {demos.attrs['schema']}"
+    )
     typer.echo(f"suite {request['suite']}, cameras {request['cameras']}, {request['resolution']} px, "
                f"quality {request['quality']}, condition {request['condition']}")  # fmt: skip
     for task in demos.tasks:

@@ -92,9 +92,7 @@ def from_mapping(cls: type[C], data: Any, where: str = "") -> C:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(
-            f"{where}: unknown key(s) {unknown}; allowed keys: {sorted(fields)}"
-        )
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed keys: {sorted(fields)}")
     hints = typing.get_type_hints(cls)
     kwargs = {name: _coerce(data[name], hints[name], f"{where}.{name}") for name in data}
     missing = [
@@ -298,7 +296,9 @@ class EvalConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.conditions or len(set(self.conditions)) != len(self.conditions):
-            raise ValueError(f"conditions must be non-empty and not repeat: {list(self.conditions)}")
+            raise ValueError(
+                f"conditions must be non-empty and not repeat: {list(self.conditions)}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -312,7 +312,9 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         if len(set(self.seeds)) != len(self.seeds) or len(set(self.encoders)) != len(self.encoders):
-            raise ValueError(f"encoders and seeds must not repeat: {list(self.encoders)}, {list(self.seeds)}")
+            raise ValueError(
+                f"encoders and seeds must not repeat: {list(self.encoders)}, {list(self.seeds)}"
+            )
         if not self.seeds:
             raise ValueError("seeds must name at least one seed")
 
@@ -341,8 +343,12 @@ class Params:
     def __post_init__(self) -> None:
         both = set(self.encoders) & set(self.pretrain)
         if both:
-            raise ValueError(f"{sorted(both)} are both under `encoders:` and `pretrain:`; rename one")
-        unknown = [e for e in self.sweep.encoders if e not in self.encoders and e not in self.pretrain]
+            raise ValueError(
+                f"{sorted(both)} are both under `encoders:` and `pretrain:`; rename one"
+            )
+        unknown = [
+            e for e in self.sweep.encoders if e not in self.encoders and e not in self.pretrain
+        ]
         if unknown:
             raise ValueError(
                 f"sweep.encoders {unknown} are neither under `encoders:` ({sorted(self.encoders)}) "

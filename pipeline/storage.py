@@ -47,7 +47,9 @@ def create_time_array(
 ) -> zarr.Array:
     """An empty (0, *frame_shape) array that grows along time, chunked and sharded along time."""
     if shard_frames % chunk_frames:
-        raise ValueError(f"shard_frames {shard_frames} must be a multiple of chunk_frames {chunk_frames}")
+        raise ValueError(
+            f"shard_frames {shard_frames} must be a multiple of chunk_frames {chunk_frames}"
+        )
     codec_obj = compressor(codec)
     return group.create_array(
         name,
@@ -99,7 +101,9 @@ def read_attrs(path: Path, schema: str) -> dict[str, Any]:
     if found != schema:
         raise StoreError(f"{path} has schema {found!r}; this version of manirep reads {schema!r}")
     if not attrs.get("complete", False):
-        raise StoreError(f"{path} is half-written (not marked complete); rerun the stage that makes it")
+        raise StoreError(
+            f"{path} is half-written (not marked complete); rerun the stage that makes it"
+        )
     return attrs
 
 

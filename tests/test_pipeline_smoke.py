@@ -58,7 +58,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert (repo / "data/features/metaworld/efficientnet_lite0.zarr/zarr.json").is_file()
     assert "Running stage 'train@efficientnet_lite0-0'" in first
     assert "Running stage 'train_blind@0'" in first
-    assert (repo / "data/models/policy/metaworld/efficientnet_lite0/0/policy/model.safetensors").is_file()
+    assert (
+        repo / "data/models/policy/metaworld/efficientnet_lite0/0/policy/model.safetensors"
+    ).is_file()
     assert "Running stage 'evaluate@efficientnet_lite0-0'" in first
     assert "Running stage 'evaluate_blind@0'" in first
     assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
@@ -75,7 +77,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     run(dvc + ["push"], repo)
     teammate = tmp_path / "b"
     run(["git", "clone", "-q", str(repo), str(teammate)], tmp_path)
-    run(dvc + ["remote", "add", "--local", "-f", "-d", "shared", str(tmp_path / "remote")], teammate)
+    run(
+        dvc + ["remote", "add", "--local", "-f", "-d", "shared", str(tmp_path / "remote")], teammate
+    )
     run(dvc + ["pull"], teammate)
     pulled = run(dvc + ["repro"], teammate)
     assert "Running stage" not in pulled, "a teammate's pull must make repro a no-op"
@@ -96,4 +100,6 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'train@efficientnet_lite0-0'" in fourth
     assert "Running stage 'train_blind@0'" not in fourth, "an encoder option must not retrain blind"
     assert "Running stage 'pretrain@dinosaur'" not in fourth
-    assert "Running stage 'train@dinosaur-0'" not in fourth, "another encoder's chain must not rerun"
+    assert "Running stage 'train@dinosaur-0'" not in fourth, (
+        "another encoder's chain must not rerun"
+    )

@@ -35,11 +35,15 @@ def contact_sheet(store: DemoStore, task: str, episodes: int = 4, steps: int = 8
         window = store.episode_slice(int(episode))
         picks = np.linspace(0, window.stop - window.start - 1, steps).round().astype(int)
         for c, t in enumerate(picks):
-            draw.text((c * cell_w + 3, r * cell_h + 2), f"ep{int(episode)} t={t}", fill=(255, 255, 0))
+            draw.text(
+                (c * cell_w + 3, r * cell_h + 2), f"ep{int(episode)} t={t}", fill=(255, 255, 0)
+            )
     return sheet
 
 
-def write_contact_sheets(store: DemoStore, out_dir: Path, episodes: int = 4, steps: int = 8) -> list[Path]:
+def write_contact_sheets(
+    store: DemoStore, out_dir: Path, episodes: int = 4, steps: int = 8
+) -> list[Path]:
     """One `<task>.png` contact sheet per task of `store` under `out_dir`."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -68,7 +68,9 @@ class DemoStore:
         try:
             return self._group[name]
         except KeyError:
-            raise KeyError(f"{self.path} has no array {name!r}; it has {self.array_names()}") from None
+            raise KeyError(
+                f"{self.path} has no array {name!r}; it has {self.array_names()}"
+            ) from None
 
     def array_names(self) -> list[str]:
         """Names of all per-frame arrays."""

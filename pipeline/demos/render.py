@@ -25,7 +25,6 @@ from pipeline.envs.base import SUITES, Env, RenderSettings
 from pipeline.seeding import seed_for
 
 
-
 class SceneFactory(Protocol):
     """How the scene of an episode is chosen and built (the visual condition plugs in here)."""
 
@@ -111,7 +110,9 @@ def expert_succeeds(env: Env, seed: int, horizon: int) -> int | None:
 def record_episode(env: Env, seed: int, steps: int, segmentation: bool) -> dict[str, np.ndarray]:
     """Run the expert for `steps` steps, rendering every camera before each action."""
     cameras = env.settings.cameras
-    out: dict[str, list] = {name: [] for name in ("state", "proprio", "action", "reward", "success")}
+    out: dict[str, list] = {
+        name: [] for name in ("state", "proprio", "action", "reward", "success")
+    }
     for camera in cameras:
         out[f"frames/{camera}"] = []
         if segmentation:
@@ -169,7 +170,9 @@ def render_demos(
         suite.state_dim, suite.proprio_dim, suite.action_dim,
     )  # fmt: skip
     request = render_request(suite_name, cfg, tasks)
-    writer = StoreWriter(out, SCHEMA, arrays, request, cfg.chunk_frames, cfg.shard_frames, overwrite)
+    writer = StoreWriter(
+        out, SCHEMA, arrays, request, cfg.chunk_frames, cfg.shard_frames, overwrite
+    )
     envs = EnvCache(scenes or CleanScene(suite_name, settings))
     done = writer.done()
     frames_before = writer.frames
@@ -221,7 +224,9 @@ def _one_demo(
         steps = min(success_at + 1 + cfg.post_success_steps, cfg.horizon)
         arrays = record_episode(env, seed, steps, cfg.segmentation)
         if not arrays["success"][success_at]:
-            raise RuntimeError(f"{task} seed {seed}: the rendered replay diverged from the probe run")
+            raise RuntimeError(
+                f"{task} seed {seed}: the rendered replay diverged from the probe run"
+            )
         row = {
             "task": task, "task_id": task_id, "index": index, "instruction": env.instruction,
             "seed": seed, "attempts": attempt + 1, "success": True,

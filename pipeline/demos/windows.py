@@ -45,7 +45,9 @@ class WindowSampler:
             episodes: positions of the episodes to draw windows from; all when None.
         """
         if history < 1 or chunk < 1:
-            raise ValueError(f"history and chunk must be >= 1, got history={history}, chunk={chunk}")
+            raise ValueError(
+                f"history and chunk must be >= 1, got history={history}, chunk={chunk}"
+            )
         self.starts = np.asarray(starts, dtype=np.int64)
         self.lengths = np.asarray(lengths, dtype=np.int64)
         if self.starts.shape != self.lengths.shape:

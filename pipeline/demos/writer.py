@@ -79,7 +79,13 @@ class StoreWriter:
         group = zarr.open_group(self.path, mode="w", zarr_format=3)
         for spec in self.specs:
             storage.create_time_array(
-                group, spec.name, spec.frame_shape, spec.dtype, chunk_frames, shard_frames, spec.codec
+                group,
+                spec.name,
+                spec.frame_shape,
+                spec.dtype,
+                chunk_frames,
+                shard_frames,
+                spec.codec,
             )
         group.attrs[storage.ATTRS_KEY] = {"schema": schema, "complete": False, "request": request}
         self.group = group
@@ -120,7 +126,13 @@ class StoreWriter:
         for spec, values in zip(self.specs, ordered):
             storage.append(self.group[spec.name], values)
         digest = storage.digest_arrays(ordered)
-        full = {**row, "episode": len(self.rows), "start": start, "length": length, "digest": digest}
+        full = {
+            **row,
+            "episode": len(self.rows),
+            "start": start,
+            "length": length,
+            "digest": digest,
+        }
         self.rows.append(full)
         write_table(self.path / "episodes.parquet", self.rows, self.episode_schema)
         return digest

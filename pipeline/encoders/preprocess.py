@@ -27,7 +27,9 @@ class Preprocess:
 
     def __call__(self, frames: np.ndarray) -> torch.Tensor:
         if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-            raise ValueError(f"frames must be uint8 (B, H, W, 3), got {frames.dtype} {frames.shape}")
+            raise ValueError(
+                f"frames must be uint8 (B, H, W, 3), got {frames.dtype} {frames.shape}"
+            )
         if not frames.flags.writeable or not frames.flags.c_contiguous:
             frames = np.array(frames, copy=True)
         x = torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
@@ -35,7 +37,9 @@ class Preprocess:
         scale = self.resize / min(h, w)
         size = (round(h * scale), round(w * scale))
         if size != (h, w):
-            x = F.interpolate(x, size=size, mode=self.interpolation, antialias=True, align_corners=False)
+            x = F.interpolate(
+                x, size=size, mode=self.interpolation, antialias=True, align_corners=False
+            )
         top, left = (size[0] - self.crop) // 2, (size[1] - self.crop) // 2
         x = x[..., top : top + self.crop, left : left + self.crop]
         mean = torch.tensor(self.mean).view(1, 3, 1, 1)

@@ -68,7 +68,9 @@ def _env_class(task: str, scene_edit: SceneEdit | None) -> type:
         model = spec.compile()
         return model, mujoco.MjData(model)
 
-    return type(f"Edited{base.__name__}", (base,), {"_initialize_simulation": _initialize_simulation})
+    return type(
+        f"Edited{base.__name__}", (base,), {"_initialize_simulation": _initialize_simulation}
+    )
 
 
 def entity_table(model: mujoco.MjModel) -> tuple[tuple[str, ...], np.ndarray]:

@@ -59,7 +59,10 @@ def check_online_features(
                 seg = obs.seg[camera][None] if encoder.needs_segmentation else None
                 online = encoder.encode(obs.frames[camera][None], seg).astype(np.float16)
                 stored = features.tokens(camera)[start + t]
-                worst = max(worst, float(np.abs(online[0].astype(np.float32) - stored.astype(np.float32)).max()))
+                worst = max(
+                    worst,
+                    float(np.abs(online[0].astype(np.float32) - stored.astype(np.float32)).max()),
+                )
             obs = host.step(None)  # the demonstration was the expert's
         return worst
     finally:
@@ -68,10 +71,16 @@ def check_online_features(
 
 def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig) -> list[Job]:
     """Every task x episode index, with evaluation seeds."""
-    return [Job(t, i, seed_for("eval", cfg.seed, t, i)) for t in tasks for i in range(cfg.episodes_per_task)]
+    return [
+        Job(t, i, seed_for("eval", cfg.seed, t, i))
+        for t in tasks
+        for i in range(cfg.episodes_per_task)
+    ]
 
 
-def build_actor(params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None) -> tuple[Actor, dict]:
+def build_actor(
+    params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None
+) -> tuple[Actor, dict]:
     """The actor of `encoder_name` (a trained policy, `blind`, or `expert`) and its check result."""
     if encoder_name == EXPERT:
         return ExpertActor(), {}
@@ -85,7 +94,11 @@ def build_actor(params: Params, encoder_name: str, seed: int, demos: DemoStore, 
     attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
              "weights_sha256": encoder.weights_sha256}  # fmt: skip
     bundle.check_features(attrs)
-    features = FeatureStore(Path("data/features") / suite / f"{encoder_name}.zarr") if policy is None else None
+    features = (
+        FeatureStore(Path("data/features") / suite / f"{encoder_name}.zarr")
+        if policy is None
+        else None
+    )
     check = {}
     if features is not None:
         worst = check_online_features(encoder, demos, features, params.evaluate.check_frames)
@@ -97,8 +110,14 @@ def build_actor(params: Params, encoder_name: str, seed: int, demos: DemoStore, 
 
 
 def evaluate(
-    params: Params, encoder_name: str, seed: int, out: Path, demos_path: Path | None = None,
-    policy: Path | None = None, overwrite: bool = False, progress: bool = True,
+    params: Params,
+    encoder_name: str,
+    seed: int,
+    out: Path,
+    demos_path: Path | None = None,
+    policy: Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
 ) -> dict[str, Any]:
     """Roll out the policy of (`encoder_name`, `seed`) under every configured condition."""
     cfg = params.evaluate
@@ -110,7 +129,9 @@ def evaluate(
     instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
     rows, timings = [], {}
     for condition in cfg.conditions:
-        hosts = start_hosts(cfg.workers, condition, "train" if condition == "id" else "eval", settings)
+        hosts = start_hosts(
+            cfg.workers, condition, "train" if condition == "id" else "eval", settings
+        )
         try:
             started = time.perf_counter()
             episodes, videos, times = run_rollouts(

@@ -60,4 +60,7 @@ def across_seeds(summaries: list[dict[str, Any]]) -> dict[str, dict[str, float]]
     for summary in summaries:
         for condition, entry in summary.items():
             values[condition].append(entry["success"])
-    return {c: {"mean": float(np.mean(v)), "std": float(np.std(v)), "seeds": len(v)} for c, v in values.items()}
+    return {
+        c: {"mean": float(np.mean(v)), "std": float(np.std(v)), "seeds": len(v)}
+        for c, v in values.items()
+    }

@@ -50,7 +50,9 @@ class Actor(Protocol):
 
     def reset(self, n_envs: int) -> None: ...
 
-    def act(self, observations: list[Observation], instructions: list[str]) -> list[np.ndarray | None]: ...
+    def act(
+        self, observations: list[Observation], instructions: list[str]
+    ) -> list[np.ndarray | None]: ...
 
 
 class ExpertActor:
@@ -61,7 +63,9 @@ class ExpertActor:
     def reset(self, n_envs: int) -> None:
         self.n = n_envs
 
-    def act(self, observations: list[Observation], instructions: list[str]) -> list[np.ndarray | None]:
+    def act(
+        self, observations: list[Observation], instructions: list[str]
+    ) -> list[np.ndarray | None]:
         return [None] * len(observations)
 
 
@@ -86,11 +90,17 @@ class PolicyActor:
         views = []
         for camera in self.cameras:
             frames = np.stack([o.frames[camera] for o in observations])
-            seg = np.stack([o.seg[camera] for o in observations]) if self.encoder.needs_segmentation else None
+            seg = (
+                np.stack([o.seg[camera] for o in observations])
+                if self.encoder.needs_segmentation
+                else None
+            )
             views.append(self.encoder.encode(frames, seg))
         return np.stack(views, axis=1)
 
-    def act(self, observations: list[Observation], instructions: list[str]) -> list[np.ndarray | None]:
+    def act(
+        self, observations: list[Observation], instructions: list[str]
+    ) -> list[np.ndarray | None]:
         t0 = time.perf_counter()
         tokens = self.tokens(observations)
         t1 = time.perf_counter()
@@ -102,8 +112,13 @@ class PolicyActor:
 
 
 def run_wave(
-    hosts: list[Any], jobs: list[Job], actor: Actor, instructions: dict[str, str], horizon: int,
-    condition: str, video_camera: str | None = None,
+    hosts: list[Any],
+    jobs: list[Job],
+    actor: Actor,
+    instructions: dict[str, str],
+    horizon: int,
+    condition: str,
+    video_camera: str | None = None,
 ) -> tuple[list[Episode], list[np.ndarray], float]:
     """Run `jobs` (at most one per host) to the end; returns episodes, videos, env seconds."""
     started = time.perf_counter()
@@ -140,8 +155,15 @@ def run_wave(
 
 
 def run_rollouts(
-    hosts: list[Any], jobs: list[Job], actor: Actor, instructions: dict[str, str], horizon: int,
-    condition: str, videos: int = 0, video_camera: str | None = None, progress: bool = True,
+    hosts: list[Any],
+    jobs: list[Job],
+    actor: Actor,
+    instructions: dict[str, str],
+    horizon: int,
+    condition: str,
+    videos: int = 0,
+    video_camera: str | None = None,
+    progress: bool = True,
 ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
     """Every job, in waves of len(hosts); returns episodes, up to `videos` videos, timings."""
     episodes: list[Episode] = []
@@ -151,7 +173,9 @@ def run_rollouts(
     for start in range(0, len(jobs), len(hosts)):
         wave = jobs[start : start + len(hosts)]
         camera = video_camera if len(recorded) < videos else None
-        done, clips, seconds = run_wave(hosts, wave, actor, instructions, horizon, condition, camera)
+        done, clips, seconds = run_wave(
+            hosts, wave, actor, instructions, horizon, condition, camera
+        )
         env_seconds += seconds
         episodes += done
         recorded += list(zip(done, clips))[: max(0, videos - len(recorded))]

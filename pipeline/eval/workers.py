@@ -82,7 +82,9 @@ class ProcessHost:
     def __init__(self, condition: str, pool: str, settings: RenderSettings) -> None:
         ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_serve, args=(child, condition, pool, settings), daemon=True)
+        self.process = ctx.Process(
+            target=_serve, args=(child, condition, pool, settings), daemon=True
+        )
         self.process.start()
         child.close()
 

@@ -95,7 +95,9 @@ def encode_store(
     if threads > 0:
         torch.set_num_threads(threads)
     if encoder.needs_segmentation and not demos.request.get("segmentation"):
-        raise ValueError(f"{encoder.name} needs segmentation maps; {demos.path} was rendered without")
+        raise ValueError(
+            f"{encoder.name} needs segmentation maps; {demos.path} was rendered without"
+        )
     mask_shape = getattr(encoder, "mask_shape", None)
     arrays = feature_arrays(demos.cameras, encoder.token_shape, mask_shape)
     request = {"encoder": encoder_attrs(encoder, options), "source": demos.fingerprint,
@@ -110,7 +112,9 @@ def encode_store(
             continue
         window = demos.episode_slice(episode)
         arrays_of = _encode_episode(demos, encoder, window, batch_size, mask_shape is not None)
-        row = {k: _plain(v[episode]) for k, v in demos.episodes.items() if k not in ("start", "length")}
+        row = {
+            k: _plain(v[episode]) for k, v in demos.episodes.items() if k not in ("start", "length")
+        }
         writer.add_episode({k: row[k] for k in row if k not in ("episode", "digest")}, arrays_of)
         encoded += 1
         bar.update(window.stop - window.start)

@@ -41,7 +41,9 @@ class FeatureStore:
     ) -> None:
         self.path = Path(path)
         if not self.path.exists():
-            raise storage.StoreError(f"feature store {self.path} does not exist; run the encode stage")
+            raise storage.StoreError(
+                f"feature store {self.path} does not exist; run the encode stage"
+            )
         self.attrs = storage.read_attrs(self.path, SCHEMA)
         self.encoder: dict[str, Any] = self.attrs["request"]["encoder"]
         for key, want in (expect_encoder or {}).items():
@@ -57,7 +59,9 @@ class FeatureStore:
             )
         self._group = zarr.open_group(self.path, mode="r")
         table = pq.read_table(self.path / "episodes.parquet")
-        self.episodes = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
+        self.episodes = {
+            n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names
+        }
 
     @property
     def source(self) -> str:
@@ -92,4 +96,6 @@ class FeatureStore:
 
     def windows(self, history: int, chunk: int, episodes: Any = None) -> WindowSampler:
         """Windows over the store's episodes (see `WindowSampler`)."""
-        return WindowSampler(self.episodes["start"], self.episodes["length"], history, chunk, episodes)
+        return WindowSampler(
+            self.episodes["start"], self.episodes["length"], history, chunk, episodes
+        )

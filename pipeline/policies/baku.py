@@ -108,7 +108,9 @@ class BakuPolicy(nn.Module):
         nn.init.normal_(self.position, std=0.02)
         nn.init.normal_(self.action_token, std=0.02)
 
-    def sequence(self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def sequence(
+        self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor
+    ) -> torch.Tensor:
         """(B, H, V, N, D), (B, H, P), (B, E) -> (B, L, W) input sequence."""
         b, h = proprio.shape[:2]
         parts = []
@@ -121,7 +123,9 @@ class BakuPolicy(nn.Module):
         x = torch.cat([self.task_proj(task)[:, None], steps], dim=1)
         return self.drop(x + self.position)
 
-    def forward(self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor
+    ) -> torch.Tensor:
         """Predicted chunks at every step: (B, H, C, A) normalised actions."""
         x = self.sequence(tokens, proprio, task)
         for block in self.blocks:

@@ -84,10 +84,14 @@ def load_checkpoint(path: str | Path) -> PolicyBundle:
                                 "run the train stage")  # fmt: skip
     config = json.loads((path / "config.json").read_text())
     if config.get("schema") != CHECKPOINT_SCHEMA:
-        raise ValueError(f"{path} has schema {config.get('schema')!r}, expected {CHECKPOINT_SCHEMA!r}")
+        raise ValueError(
+            f"{path} has schema {config.get('schema')!r}, expected {CHECKPOINT_SCHEMA!r}"
+        )
     tensors = load_file(str(path / "model.safetensors"))
     model = BakuPolicy(BakuConfig(**config["policy"]))
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, strict=True)
+    model.load_state_dict(
+        {k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, strict=True
+    )
     model.eval()
 
     def norm(name: str) -> Normalizer:

@@ -57,7 +57,9 @@ def load_policy_data(demos: DemoStore, features: FeatureStore | None) -> PolicyD
     )
 
 
-def split_episodes(episode_task: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def split_episodes(
+    episode_task: np.ndarray, val_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Per task, hold out `val_fraction` of the episodes (at least one when it has two or more)."""
     rng = np.random.default_rng(seed)
     train, val = [], []
@@ -101,7 +103,9 @@ class BatchSampler:
         target = self.nactions[np.minimum(future, end[:, None, None])]  # (B, H, C, A)
         out = {
             "proprio": torch.from_numpy(self.nproprio[w.obs_index]),
-            "task": torch.from_numpy(self.task_embeddings[self.data.frame_task[w.obs_index[:, -1]]]),
+            "task": torch.from_numpy(
+                self.task_embeddings[self.data.frame_task[w.obs_index[:, -1]]]
+            ),
             "target": torch.from_numpy(target),
             "valid": torch.from_numpy(valid),
         }

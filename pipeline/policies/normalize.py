@@ -23,7 +23,9 @@ class Normalizer:
     def fit(cls, values: np.ndarray) -> Normalizer:
         """Fit on (T, X) training values."""
         values = np.asarray(values, dtype=np.float64)
-        return cls(values.mean(0).astype(np.float32), np.maximum(values.std(0), MIN_STD).astype(np.float32))
+        return cls(
+            values.mean(0).astype(np.float32), np.maximum(values.std(0), MIN_STD).astype(np.float32)
+        )
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return ((x - self.mean) / self.std).astype(np.float32)

@@ -32,7 +32,9 @@ class PolicyRunner:
         self.steps = 0
         self._tokens: list[np.ndarray] = []
         self._proprio: list[np.ndarray] = []
-        self._chunks = np.zeros((n_envs, self.cfg.chunk, self.cfg.chunk, self.cfg.action_dim), np.float32)
+        self._chunks = np.zeros(
+            (n_envs, self.cfg.chunk, self.cfg.chunk, self.cfg.action_dim), np.float32
+        )
         self._filled = np.zeros((n_envs, self.cfg.chunk), bool)  # which past chunks exist
 
     def _window(self, items: list[np.ndarray]) -> np.ndarray:
@@ -44,10 +46,14 @@ class PolicyRunner:
     def _task(self, instructions: list[str]) -> np.ndarray:
         unknown = sorted({t for t in instructions if t not in self._task_index})
         if unknown:
-            raise KeyError(f"the policy was not trained on {unknown}; it knows {self.bundle.instructions}")
+            raise KeyError(
+                f"the policy was not trained on {unknown}; it knows {self.bundle.instructions}"
+            )
         return self.bundle.task_embeddings[[self._task_index[t] for t in instructions]]
 
-    def act(self, tokens: np.ndarray | None, proprio: np.ndarray, instructions: list[str]) -> np.ndarray:
+    def act(
+        self, tokens: np.ndarray | None, proprio: np.ndarray, instructions: list[str]
+    ) -> np.ndarray:
         """(B, V, N, D) tokens (None if blind), (B, P) raw proprio -> (B, A) raw actions."""
         if len(proprio) != self.n:
             raise ValueError(f"act got {len(proprio)} environments after reset({self.n})")

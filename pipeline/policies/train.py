@@ -96,13 +96,24 @@ def train_policy(
     """
     torch.manual_seed(settings.seed)
     train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, settings.seed)
-    frames = np.concatenate([np.arange(s, s + n) for s, n in zip(data.starts[train_eps], data.lengths[train_eps])])
-    proprio_norm, action_norm = Normalizer.fit(data.proprio[frames]), Normalizer.fit(data.actions[frames])
-    make = lambda eps: BatchSampler(data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings)  # noqa: E731
+    frames = np.concatenate(
+        [np.arange(s, s + n) for s, n in zip(data.starts[train_eps], data.lengths[train_eps])]
+    )
+    proprio_norm, action_norm = (
+        Normalizer.fit(data.proprio[frames]),
+        Normalizer.fit(data.actions[frames]),
+    )
+    make = lambda eps: BatchSampler(
+        data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings
+    )  # noqa: E731
     train_set, val_set = make(train_eps), make(val_eps)
     model = BakuPolicy(arch)
-    optim = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
-    request = digest_json({"arch": arch.as_dict(), "settings": settings.__dict__, "encoder": encoder})
+    optim = torch.optim.AdamW(
+        model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
+    )
+    request = digest_json(
+        {"arch": arch.as_dict(), "settings": settings.__dict__, "encoder": encoder}
+    )
     bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings, encoder,
                           {"request": request, "train_episodes": train_eps.tolist(),
                            "val_episodes": val_eps.tolist()})  # fmt: skip
@@ -117,12 +128,18 @@ def train_policy(
         while step < settings.steps:
             t0 = time.perf_counter()
             # every step's batch and dropout depend on (seed, step) only, so a resumed run is exact
-            batch = train_set.sample(settings.batch_size, np.random.default_rng([settings.seed, step]))
+            batch = train_set.sample(
+                settings.batch_size, np.random.default_rng([settings.seed, step])
+            )
             torch.manual_seed(settings.seed * 1_000_003 + step)
             t1 = time.perf_counter()
             for group in optim.param_groups:
                 group["lr"] = learning_rate(step, settings)
-            loss = masked_mse(model(batch.get("tokens"), batch["proprio"], batch["task"]), batch["target"], batch["valid"])
+            loss = masked_mse(
+                model(batch.get("tokens"), batch["proprio"], batch["task"]),
+                batch["target"],
+                batch["valid"],
+            )
             if not torch.isfinite(loss):
                 raise NonFiniteLoss(
                     f"loss became {loss.item()} at step {step}; the last good checkpoint is "
@@ -158,7 +175,9 @@ def train_policy(
             "train_episodes": len(train_eps), "val_episodes": len(val_eps)}  # fmt: skip
 
 
-def _save_last(out: Path, bundle: PolicyBundle, optim: torch.optim.Optimizer, step: int, log: list) -> None:
+def _save_last(
+    out: Path, bundle: PolicyBundle, optim: torch.optim.Optimizer, step: int, log: list
+) -> None:
     bundle.meta["step"] = step
     save_checkpoint(out / "last", bundle)
     torch.save({"optimizer": optim.state_dict(), "step": step}, out / "last" / "optimizer.pt")
@@ -168,7 +187,9 @@ def _save_last(out: Path, bundle: PolicyBundle, optim: torch.optim.Optimizer, st
         writer.writerows(log)
 
 
-def _resume(out: Path, request: str, model: BakuPolicy, optim: torch.optim.Optimizer) -> tuple[int, list]:
+def _resume(
+    out: Path, request: str, model: BakuPolicy, optim: torch.optim.Optimizer
+) -> tuple[int, list]:
     last = out / "last"
     if not (last / "config.json").is_file():
         return 0, []

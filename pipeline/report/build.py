@@ -17,7 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.report.plots import bar_chart
-from pipeline.report.tables import COLUMNS, generalization_table, load_summaries, markdown, per_task_table
+from pipeline.report.tables import (
+    COLUMNS,
+    generalization_table,
+    load_summaries,
+    markdown,
+    per_task_table,
+)
 
 
 def _machine() -> str:
@@ -30,7 +36,11 @@ def _inline_png(path: Path) -> str:
 
 
 def _md_to_html_table(md: str) -> str:
-    rows = [r.strip().strip("|").split("|") for r in md.splitlines() if r.strip() and not r.startswith("|---")]
+    rows = [
+        r.strip().strip("|").split("|")
+        for r in md.splitlines()
+        if r.strip() and not r.startswith("|---")
+    ]
     head, body = rows[0], rows[1:]
 
     def cell(text: str, tag: str) -> str:
@@ -48,7 +58,9 @@ def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> 
     """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns metrics."""
     summaries = load_summaries(eval_root)
     if not summaries:
-        raise FileNotFoundError(f"no evaluation summaries under {eval_root}; run the evaluate stages")
+        raise FileNotFoundError(
+            f"no evaluation summaries under {eval_root}; run the evaluate stages"
+        )
     out.mkdir(parents=True, exist_ok=True)
     general = generalization_table(summaries)
     tasks = per_task_table(summaries)
@@ -64,23 +76,35 @@ def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> 
                 shutil.copyfile(image, kept[-1])
     videos = [Path(os.path.relpath(v, out)) for v in sorted(eval_root.glob("*/*/videos/*.mp4"))]
     seeds = sorted({len(runs) for runs in summaries.values()})
-    episodes = {r["encoder"]: r["conditions"].get("id", {}).get("episodes") for runs in summaries.values() for r in runs[:1]}
+    episodes = {
+        r["encoder"]: r["conditions"].get("id", {}).get("episodes")
+        for runs in summaries.values()
+        for r in runs[:1]
+    }
     header = (f"{date.today().isoformat()}, {_machine()}; {seeds[-1]} seed(s) per encoder, "
               f"{max(v or 0 for v in episodes.values())} in-distribution episodes per seed")  # fmt: skip
     md = [f"# {title}", "", header, "", "## Generalization (mean ± std over seeds)", "",
           markdown(general, columns), "", "## In-distribution success per task", "",
           markdown(tasks, task_names), ""]  # fmt: skip
     md += [f"![{p.stem}]({p.name})" for p in charts + kept]
-    md += ["", "## Rollout videos", ""] + [f"- [{v.parent.parent.parent.name}/{v.parent.parent.name}/{v.name}]({v})" for v in videos]
+    md += ["", "## Rollout videos", ""] + [
+        f"- [{v.parent.parent.parent.name}/{v.parent.parent.name}/{v.name}]({v})" for v in videos
+    ]
     (out / "report.md").write_text("\n".join(md) + "\n")
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(header)}</p>",
             "<h2>Generalization (mean ± std over seeds)</h2>", _md_to_html_table(markdown(general, columns)),
             "<h2>In-distribution success per task</h2>", _md_to_html_table(markdown(tasks, task_names))]  # fmt: skip
     body += [f"<h3>{html.escape(p.stem)}</h3>{_inline_png(p)}" for p in charts + kept]
-    body += ["<h2>Rollout videos</h2><ul>"] + [f'<li><a href="{html.escape(str(v))}">{html.escape(v.name)}</a></li>' for v in videos] + ["</ul>"]
+    body += (
+        ["<h2>Rollout videos</h2><ul>"]
+        + [f'<li><a href="{html.escape(str(v))}">{html.escape(v.name)}</a></li>' for v in videos]
+        + ["</ul>"]
+    )
     style = "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}"
     (out / "report.html").write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
                                      f"<style>{style}</style></head><body>{''.join(body)}</body></html>")  # fmt: skip
-    metrics = {encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()}
+    metrics = {
+        encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()
+    }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

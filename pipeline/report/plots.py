@@ -11,7 +11,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def bar_chart(table: dict[str, dict[str, tuple[float, float]]], columns: list[str], out: Path, title: str) -> Path:
+def bar_chart(
+    table: dict[str, dict[str, tuple[float, float]]], columns: list[str], out: Path, title: str
+) -> Path:
     """Grouped bars: one group per column, one bar per encoder."""
     encoders = list(table)
     width = 0.8 / max(1, len(encoders))
@@ -20,7 +22,14 @@ def bar_chart(table: dict[str, dict[str, tuple[float, float]]], columns: list[st
     for i, encoder in enumerate(encoders):
         means = [table[encoder].get(c, (np.nan, 0))[0] for c in columns]
         stds = [table[encoder].get(c, (np.nan, 0))[1] for c in columns]
-        ax.bar(x + (i - (len(encoders) - 1) / 2) * width, means, width, yerr=stds, capsize=3, label=encoder)
+        ax.bar(
+            x + (i - (len(encoders) - 1) / 2) * width,
+            means,
+            width,
+            yerr=stds,
+            capsize=3,
+            label=encoder,
+        )
     ax.set_xticks(x, columns)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate")

@@ -49,7 +49,9 @@ def seed_scores(summary: dict[str, Any]) -> dict[str, float]:
     return scores
 
 
-def generalization_table(summaries: dict[str, list[dict[str, Any]]]) -> dict[str, dict[str, tuple[float, float]]]:
+def generalization_table(
+    summaries: dict[str, list[dict[str, Any]]],
+) -> dict[str, dict[str, tuple[float, float]]]:
     """encoder -> column -> (mean, std over seeds)."""
     table = {}
     for encoder, runs in summaries.items():
@@ -61,7 +63,9 @@ def generalization_table(summaries: dict[str, list[dict[str, Any]]]) -> dict[str
     return table
 
 
-def per_task_table(summaries: dict[str, list[dict[str, Any]]], condition: str = ID) -> dict[str, dict[str, tuple[float, float]]]:
+def per_task_table(
+    summaries: dict[str, list[dict[str, Any]]], condition: str = ID
+) -> dict[str, dict[str, tuple[float, float]]]:
     """encoder -> task -> (mean, std over seeds) under `condition`."""
     table = {}
     for encoder, runs in summaries.items():
@@ -69,13 +73,19 @@ def per_task_table(summaries: dict[str, list[dict[str, Any]]], condition: str = 
         for s in runs:
             for task, value in s["conditions"].get(condition, {}).get("per_task", {}).items():
                 tasks[task].append(value)
-        table[encoder] = {t: (float(np.mean(v)), float(np.std(v))) for t, v in sorted(tasks.items())}
+        table[encoder] = {
+            t: (float(np.mean(v)), float(np.std(v))) for t, v in sorted(tasks.items())
+        }
     return table
 
 
-def markdown(table: dict[str, dict[str, tuple[float, float]]], columns: list[str], first: str = "encoder") -> str:
+def markdown(
+    table: dict[str, dict[str, tuple[float, float]]], columns: list[str], first: str = "encoder"
+) -> str:
     """A Markdown table of mean +/- std cells (the best mean of each column in bold)."""
-    best = {c: max((row[c][0] for row in table.values() if c in row), default=None) for c in columns}
+    best = {
+        c: max((row[c][0] for row in table.values() if c in row), default=None) for c in columns
+    }
     lines = [f"| {first} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for name, row in table.items():
         cells = []

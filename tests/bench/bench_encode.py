@@ -49,7 +49,9 @@ def bare_forward(encoder, frames: np.ndarray) -> float:
 def stage(encoder, options, demos: DemoStore) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         started = time.perf_counter()
-        encode_store(demos, encoder, options, Path(tmp) / "f.zarr", batch_size=BATCH, progress=False)
+        encode_store(
+            demos, encoder, options, Path(tmp) / "f.zarr", batch_size=BATCH, progress=False
+        )
         return time.perf_counter() - started
 
 

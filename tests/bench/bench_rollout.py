@@ -60,7 +60,9 @@ def rollouts(workers: int) -> tuple[float, dict]:
     try:
         jobs = [Job(TASK, i, 1000 + i) for i in range(EPISODES)]
         started = time.perf_counter()
-        episodes, _, timings = run_rollouts(hosts, jobs, act, {TASK: INSTRUCTION}, STEPS, "id", progress=False)
+        episodes, _, timings = run_rollouts(
+            hosts, jobs, act, {TASK: INSTRUCTION}, STEPS, "id", progress=False
+        )
         seconds = time.perf_counter() - started
     finally:
         for host in hosts:
@@ -85,4 +87,6 @@ def test_rollout_workers_vs_bare_loop():
     for workers, speeds in runs.items():
         s = statistics.median(speeds)
         parts = ", ".join(f"{k} {v:.1f} ms" for k, v in shares[workers].items())
-        print(f"rollouts, {workers} worker(s): {s:.1f} steps/s, ratio {s / b:.2f}; per step: {parts}")
+        print(
+            f"rollouts, {workers} worker(s): {s:.1f} steps/s, ratio {s / b:.2f}; per step: {parts}"
+        )

@@ -66,7 +66,9 @@ def run(sampler, model, frames=None, encoder=None) -> tuple[float, float]:
             tokens = encoder.encode(frames[obs.ravel()])  # the frozen encoder, every step
             batch["tokens"] = torch.from_numpy(tokens).view(*obs.shape, 1, *encoder.token_shape)
         t1 = time.perf_counter()
-        loss = masked_mse(model(batch["tokens"], batch["proprio"], batch["task"]), batch["target"], batch["valid"])
+        loss = masked_mse(
+            model(batch["tokens"], batch["proprio"], batch["task"]), batch["target"], batch["valid"]
+        )
         optim.zero_grad()
         loss.backward()
         optim.step()

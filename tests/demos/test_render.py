@@ -18,7 +18,12 @@ def test_store_holds_what_was_asked(tiny_store, tiny_render_cfg):
     store = DemoStore(tiny_store)
     assert store.tasks == ("button-press", "drawer-open")
     assert store.n_episodes == 4 and bool(store.episodes["success"].all())
-    assert set(store.array_names()) >= {"frames/corner2", "frames/gripperPOV", "seg/corner2", "action"}
+    assert set(store.array_names()) >= {
+        "frames/corner2",
+        "frames/gripperPOV",
+        "seg/corner2",
+        "action",
+    }
     assert store.array("frames/corner2").shape[1:] == (48, 64, 3)
     for e in range(store.n_episodes):  # each episode ends at its first success
         success = store.episode(e, ["success"])["success"]
@@ -58,9 +63,13 @@ def test_interrupted_run_resumes(tiny_store, tiny_render_cfg, tmp_path):
     from pipeline.demos.render import render_request
     from pipeline.envs.base import RenderSettings
 
-    settings = RenderSettings(tiny_render_cfg.cameras, *tiny_render_cfg.resolution, segmentation=True)
+    settings = RenderSettings(
+        tiny_render_cfg.cameras, *tiny_render_cfg.resolution, segmentation=True
+    )
     with pytest.raises(KeyboardInterrupt):
-        render_demos("metaworld", tiny_render_cfg, out, CrashAfter(1, "metaworld", settings), progress=False)
+        render_demos(
+            "metaworld", tiny_render_cfg, out, CrashAfter(1, "metaworld", settings), progress=False
+        )
     assert not out.exists()
     partial = partial_path(out, render_request("metaworld", tiny_render_cfg, tiny_render_cfg.tasks))
     assert partial.exists()

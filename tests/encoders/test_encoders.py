@@ -72,6 +72,8 @@ def test_unknown_encoder_lists_known():
 
 @pytest.mark.parametrize("size,cells", [(64, 16), (128, 64), (224, 196)])
 def test_lite0_dense_grid_follows_input_size(size, cells):
-    encoder = build_encoder("efficientnet_lite0_dense", EncoderOptions(random_init=True, image_size=size))
+    encoder = build_encoder(
+        "efficientnet_lite0_dense", EncoderOptions(random_init=True, image_size=size)
+    )
     assert encoder.token_shape == (cells, 112)
     assert encoder.encode(FRAMES[:1]).shape == (1, cells, 112)

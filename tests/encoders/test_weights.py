@@ -11,7 +11,7 @@ import torch
 
 import pipeline.encoders.families  # noqa: F401
 from pipeline.encoders.base import EncoderOptions, build_encoder
-from pipeline.encoders.weights import WeightSource, WeightsNotFound, resolve_weights, sha256_file
+from pipeline.encoders.weights import WeightsNotFound, WeightSource, resolve_weights, sha256_file
 
 FRAMES = np.random.default_rng(1).integers(0, 255, (1, 64, 64, 3), dtype=np.uint8)
 
@@ -40,7 +40,9 @@ def hf_cache_file(root: Path, repo: str, filename: str) -> Path:
 
 def same_outputs(name: str, reference, options=EncoderOptions()) -> None:
     loaded = build_encoder(name, options)
-    np.testing.assert_allclose(loaded.encode(FRAMES), reference.encode(FRAMES), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        loaded.encode(FRAMES), reference.encode(FRAMES), rtol=1e-5, atol=1e-5
+    )
     assert loaded.weights_sha256 != "random-init"
 
 
@@ -59,7 +61,11 @@ def test_r3m_from_its_home_folder(caches):
     ref = build_encoder("r3m_resnet50", EncoderOptions(random_init=True))
     tv = __import__("torchvision").models.resnet50(weights=None)
     tv.load_state_dict({**tv.state_dict(), **_torchvision_keys(ref)})
-    ckpt = {"r3m": {f"module.convnet.{k}": v for k, v in tv.state_dict().items() if not k.startswith("fc.")}}
+    ckpt = {
+        "r3m": {
+            f"module.convnet.{k}": v for k, v in tv.state_dict().items() if not k.startswith("fc.")
+        }
+    }
     ckpt["r3m"]["module.lang_enc.weight"] = torch.zeros(1)
     path = caches / "home" / ".r3m" / "r3m_50" / "model.pt"
     path.parent.mkdir(parents=True)
@@ -98,14 +104,18 @@ def test_theia_backbone_from_hf_cache(caches):
     from safetensors.torch import save_file
 
     ref = build_encoder("theia_base_cdiv", EncoderOptions(random_init=True))
-    tensors = {f"backbone.model.{k}": v.contiguous() for k, v in ref.network.vit.state_dict().items()}
+    tensors = {
+        f"backbone.model.{k}": v.contiguous() for k, v in ref.network.vit.state_dict().items()
+    }
     tensors["translator.heads.dinov2.weight"] = torch.zeros(2, 2)
     path = hf_cache_file(caches, "theaiinstitute/theia-base-patch16-224-cdiv", "model.safetensors")
     save_file(tensors, str(path))
     same_outputs("theia_base_cdiv", ref)
 
 
-@pytest.mark.parametrize("name", ["resnet50", "r3m_resnet50", "dinov2_vitb14", "vc1_base", "theia_base_cdiv"])
+@pytest.mark.parametrize(
+    "name", ["resnet50", "r3m_resnet50", "dinov2_vitb14", "vc1_base", "theia_base_cdiv"]
+)
 def test_missing_weights_offline_fail_fast_and_say_how_to_fetch(caches, name):
     started = time.perf_counter()
     with pytest.raises(WeightsNotFound) as info:
@@ -131,7 +141,9 @@ def test_explicit_path_that_does_not_exist(caches):
 DARKNET = Path("/usr/share/darknet/data")
 
 
-@pytest.mark.skipif(not (DARKNET / "dog.jpg").is_file(), reason="Debian package darknet not installed")
+@pytest.mark.skipif(
+    not (DARKNET / "dog.jpg").is_file(), reason="Debian package darknet not installed"
+)
 def test_lite0_real_weights_classify_real_photos():
     """EfficientNet-Lite0's real ImageNet weights (from PyPI) name what is in real photos."""
     from PIL import Image

@@ -64,7 +64,9 @@ def trained(tiny_store, tmp_path_factory):
     train = TrainConfig(steps=20, batch_size=16, width=32, layers=1, heads=2, head_hidden=32,
                         eval_every=10, checkpoint_every=10, history=2, chunk=4)  # fmt: skip
     params = Params(encoders={"efficientnet_lite0": OPTIONS}, train=train, evaluate=EVAL)
-    fit_policy(params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", root / "p", progress=False)
+    fit_policy(
+        params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", root / "p", progress=False
+    )
     return params, root
 
 
@@ -90,7 +92,25 @@ def test_online_features_equal_stored(tiny_store, trained):
 def test_missing_checkpoint_and_encoder_mismatch(tiny_store, trained, tmp_path):
     params, root = trained
     with pytest.raises(FileNotFoundError, match="not a policy checkpoint"):
-        evaluate(params, "efficientnet_lite0", 0, tmp_path / "x", tiny_store, tmp_path / "none", progress=False)
-    other = dataclasses.replace(params, encoders={"efficientnet_lite0": EncoderOptions(image_size=64, random_init=True)})
+        evaluate(
+            params,
+            "efficientnet_lite0",
+            0,
+            tmp_path / "x",
+            tiny_store,
+            tmp_path / "none",
+            progress=False,
+        )
+    other = dataclasses.replace(
+        params, encoders={"efficientnet_lite0": EncoderOptions(image_size=64, random_init=True)}
+    )
     with pytest.raises(ValueError, match="weights_sha256="):
-        evaluate(other, "efficientnet_lite0", 0, tmp_path / "y", tiny_store, root / "p" / "policy", progress=False)
+        evaluate(
+            other,
+            "efficientnet_lite0",
+            0,
+            tmp_path / "y",
+            tiny_store,
+            root / "p" / "policy",
+            progress=False,
+        )

@@ -42,7 +42,9 @@ def test_online_frame_by_frame_equals_stored(dense_store, tiny_store):
     frames = demos.array("frames/gripperPOV")[window][:6]
     online = np.concatenate([encoder.encode(f[None]) for f in frames]).astype(np.float16)
     stored = features.tokens("gripperPOV")[window.start : window.start + 6]
-    np.testing.assert_allclose(online.astype(np.float32), stored.astype(np.float32), rtol=2e-3, atol=2e-3)
+    np.testing.assert_allclose(
+        online.astype(np.float32), stored.astype(np.float32), rtol=2e-3, atol=2e-3
+    )
 
 
 def test_reader_refuses_another_encoder(dense_store):

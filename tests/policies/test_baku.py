@@ -28,7 +28,11 @@ def inputs(cfg: BakuConfig, b: int = 5, seed: int = 0):
     tokens = None
     if cfg.kind != "blind":
         tokens = torch.randn(b, cfg.history, cfg.views, cfg.tokens, cfg.token_dim, generator=g)
-    return tokens, torch.randn(b, cfg.history, cfg.proprio_dim, generator=g), torch.randn(b, cfg.text_dim, generator=g)
+    return (
+        tokens,
+        torch.randn(b, cfg.history, cfg.proprio_dim, generator=g),
+        torch.randn(b, cfg.text_dim, generator=g),
+    )
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
@@ -65,7 +69,12 @@ def bundle_for(cfg: BakuConfig) -> PolicyBundle:
         Normalizer(np.full(3, 0.5, np.float32), np.full(3, 2.0, np.float32)),
         ["open the drawer", "press the button"],
         np.random.default_rng(0).normal(size=(2, 8)).astype(np.float32),
-        {"name": "enc", "kind": cfg.kind, "token_shape": [cfg.tokens, cfg.token_dim], "weights_sha256": "abc"},
+        {
+            "name": "enc",
+            "kind": cfg.kind,
+            "token_shape": [cfg.tokens, cfg.token_dim],
+            "weights_sha256": "abc",
+        },
         {"step": 1},
     )
 
@@ -88,7 +97,12 @@ def test_checkpoint_refuses_other_features():
     bundle = bundle_for(small("dense"))
     good = dict(bundle.encoder)
     bundle.check_features(good)
-    for key, value in [("kind", "slots"), ("token_shape", [16, 16]), ("name", "other"), ("weights_sha256", "x")]:
+    for key, value in [
+        ("kind", "slots"),
+        ("token_shape", [16, 16]),
+        ("name", "other"),
+        ("weights_sha256", "x"),
+    ]:
         with pytest.raises(ValueError, match=f"{key}="):
             bundle.check_features({**good, key: value})
 

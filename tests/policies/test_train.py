@@ -32,13 +32,19 @@ def features(tiny_store, tmp_path_factory):
 
 
 def params(**train) -> Params:
-    return Params(encoders={"efficientnet_lite0": OPTIONS}, train=dataclasses.replace(TRAIN, **train))
+    return Params(
+        encoders={"efficientnet_lite0": OPTIONS}, train=dataclasses.replace(TRAIN, **train)
+    )
 
 
 def test_train_writes_a_loadable_policy(tiny_store, features, tmp_path):
     out = tmp_path / "p"
-    metrics = fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, out, progress=False)
-    assert metrics["steps"] == 30 and np.isfinite(metrics["val_loss"]) and metrics["val_episodes"] == 2
+    metrics = fit_policy(
+        params(), "efficientnet_lite0", 0, tiny_store, features, out, progress=False
+    )
+    assert (
+        metrics["steps"] == 30 and np.isfinite(metrics["val_loss"]) and metrics["val_episodes"] == 2
+    )
     bundle = load_checkpoint(out / "policy")
     assert bundle.encoder["kind"] == "global" and bundle.model.cfg.views == 2
     assert len(bundle.instructions) == 2 and bundle.task_embeddings.shape == (2, 384)
@@ -50,7 +56,9 @@ def test_train_writes_a_loadable_policy(tiny_store, features, tmp_path):
 
 
 def test_blind_policy_needs_no_features(tiny_store, tmp_path):
-    metrics = fit_policy(params(steps=10), "blind", 0, tiny_store, None, tmp_path / "b", progress=False)
+    metrics = fit_policy(
+        params(steps=10), "blind", 0, tiny_store, None, tmp_path / "b", progress=False
+    )
     assert load_checkpoint(tmp_path / "b" / "policy").model.cfg.kind == "blind"
     assert metrics["encoder"] == "blind"
 
@@ -90,7 +98,9 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp
 
     monkeypatch.setattr(train_module, "masked_mse", nan_after_15)
     with pytest.raises(train_module.NonFiniteLoss, match="last good checkpoint"):
-        fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, tmp_path / "n", progress=False)
+        fit_policy(
+            params(), "efficientnet_lite0", 0, tiny_store, features, tmp_path / "n", progress=False
+        )
     last = load_checkpoint(tmp_path / ".n.resume" / "last")
     assert last.meta["step"] == 10
     assert all(torch.isfinite(p).all() for p in last.model.parameters())
@@ -99,7 +109,9 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp
 def test_wrong_feature_store_is_refused(tiny_store, features, tmp_path):
     from pipeline.storage import StoreError
 
-    with pytest.raises(StoreError, match="name='efficientnet_lite0', but 'efficientnet_lite0_dense'"):
+    with pytest.raises(
+        StoreError, match="name='efficientnet_lite0', but 'efficientnet_lite0_dense'"
+    ):
         fit_policy(Params(encoders={"efficientnet_lite0_dense": OPTIONS}, train=TRAIN),
                    "efficientnet_lite0_dense", 0, tiny_store, features, tmp_path / "w", progress=False)  # fmt: skip
     with pytest.raises(ValueError, match="neither under `encoders:`"):
@@ -107,7 +119,9 @@ def test_wrong_feature_store_is_refused(tiny_store, features, tmp_path):
 
 
 def test_instruction_embeddings_are_real_sentence_embeddings():
-    e = embed_instructions(["open the drawer", "pull the drawer open", "hammer the screw into the wall"])
+    e = embed_instructions(
+        ["open the drawer", "pull the drawer open", "hammer the screw into the wall"]
+    )
     assert e.shape == (3, 384)
     np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, rtol=1e-5)
     assert e[0] @ e[1] > e[0] @ e[2] + 0.2  # paraphrases are closer than other tasks

@@ -31,7 +31,9 @@ def dinov2_vitb14(options: EncoderOptions) -> tuple[nn.Module, str]:
     import timm
 
     if options.random_init:
-        return timm.create_model("vit_base_patch14_dinov2", pretrained=False, img_size=SIZE), "random-init"
+        return timm.create_model(
+            "vit_base_patch14_dinov2", pretrained=False, img_size=SIZE
+        ), "random-init"
     path = resolve_weights(SOURCE, options.weights)
     model = timm.create_model(
         "vit_base_patch14_dinov2", pretrained=True, img_size=SIZE,
@@ -56,7 +58,9 @@ class Tokens(nn.Module):
 def dinov2_global(options: EncoderOptions) -> TorchEncoder:
     """Global: the CLS token (768-d)."""
     vit, sha = dinov2_vitb14(options)
-    return TorchEncoder("dinov2_vitb14", "global", (1, 768), Tokens(vit, True), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "dinov2_vitb14", "global", (1, 768), Tokens(vit, True), PREPROCESS, sha, options.dtype
+    )
 
 
 @ENCODERS.register("dinov2_vitb14_dense")

@@ -46,7 +46,9 @@ def load_lite0(model: nn.Module, path: str) -> None:
     mapped = {}
     for (src_key, value), (dst_key, slot) in zip(source.items(), target.items()):
         if value.shape != slot.shape:
-            raise ValueError(f"{path}: {src_key} {tuple(value.shape)} does not fit {dst_key} {tuple(slot.shape)}")
+            raise ValueError(
+                f"{path}: {src_key} {tuple(value.shape)} does not fit {dst_key} {tuple(slot.shape)}"
+            )
         mapped[dst_key] = value
     model.load_state_dict(mapped, strict=True)
 

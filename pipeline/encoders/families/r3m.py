@@ -29,7 +29,7 @@ def r3m_state_dict(path: str) -> dict[str, torch.Tensor]:
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     if "r3m" not in ckpt:
         raise ValueError(f"{path} is not an R3M checkpoint (no 'r3m' key; has {sorted(ckpt)[:5]})")
-    convnet = {k[len(PREFIX):]: v for k, v in ckpt["r3m"].items() if k.startswith(PREFIX)}
+    convnet = {k[len(PREFIX) :]: v for k, v in ckpt["r3m"].items() if k.startswith(PREFIX)}
     if not convnet:
         raise ValueError(f"{path}: no '{PREFIX}*' keys in ckpt['r3m']")
     fc = {k for k in convnet if k.startswith("fc.")}
@@ -54,4 +54,6 @@ def r3m_resnet50(options: EncoderOptions) -> TorchEncoder:
     else:
         path = resolve_weights(SOURCE, options.weights)
         trunk, sha = r3m_trunk(r3m_state_dict(str(path))), sha256_file(path)
-    return TorchEncoder("r3m_resnet50", "global", (1, 2048), Pool(trunk), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "r3m_resnet50", "global", (1, 2048), Pool(trunk), PREPROCESS, sha, options.dtype
+    )

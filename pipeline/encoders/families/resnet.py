@@ -72,18 +72,24 @@ def _imagenet_trunk(options: EncoderOptions) -> tuple[ResNetTrunk, str]:
     if options.random_init:
         return resnet50_trunk(None), "random-init"
     path = resolve_weights(SOURCE, options.weights)
-    return resnet50_trunk(torch.load(path, map_location="cpu", weights_only=True)), sha256_file(path)
+    return resnet50_trunk(torch.load(path, map_location="cpu", weights_only=True)), sha256_file(
+        path
+    )
 
 
 @ENCODERS.register("resnet50")
 def resnet50(options: EncoderOptions) -> TorchEncoder:
     """Global: the pooled 2048-d vector."""
     trunk, sha = _imagenet_trunk(options)
-    return TorchEncoder("resnet50", "global", (1, 2048), Pool(trunk), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "resnet50", "global", (1, 2048), Pool(trunk), PREPROCESS, sha, options.dtype
+    )
 
 
 @ENCODERS.register("resnet50_dense")
 def resnet50_dense(options: EncoderOptions) -> TorchEncoder:
     """Dense: the 7x7 stride-32 map, 2048-d per cell."""
     trunk, sha = _imagenet_trunk(options)
-    return TorchEncoder("resnet50_dense", "dense", (49, 2048), Cells(trunk), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "resnet50_dense", "dense", (49, 2048), Cells(trunk), PREPROCESS, sha, options.dtype
+    )

@@ -41,9 +41,11 @@ def backbone_state(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The backbone's tensors of a Theia checkpoint, with their prefix removed."""
     anchors = [k for k in tensors if k.endswith(ANCHOR)]
     if len(anchors) != 1:
-        raise ValueError(f"expected one '*{ANCHOR}' tensor in the Theia checkpoint, found {anchors}")
+        raise ValueError(
+            f"expected one '*{ANCHOR}' tensor in the Theia checkpoint, found {anchors}"
+        )
     prefix = anchors[0][: -len(ANCHOR)]
-    return {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+    return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
 
 
 class PatchTokens(nn.Module):
@@ -68,4 +70,6 @@ def theia_base_cdiv(options: EncoderOptions) -> TorchEncoder:
         path = resolve_weights(SOURCE, options.weights)
         vit.load_state_dict(backbone_state(load_file(str(path))), strict=True)
         sha = sha256_file(path)
-    return TorchEncoder("theia_base_cdiv", "dense", (196, 768), PatchTokens(vit), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "theia_base_cdiv", "dense", (196, 768), PatchTokens(vit), PREPROCESS, sha, options.dtype
+    )

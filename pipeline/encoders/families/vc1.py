@@ -32,7 +32,9 @@ def vc1_vit(state_dict: dict | None) -> nn.Module:
 
     vit = timm.create_model("vit_base_patch16_224", pretrained=False, num_classes=0)
     if state_dict is not None:
-        state = {k: v for k, v in state_dict.items() if k != "mask_token" and not k.startswith("head")}
+        state = {
+            k: v for k, v in state_dict.items() if k != "mask_token" and not k.startswith("head")
+        }
         vit.load_state_dict(state, strict=True)
     return vit
 
@@ -46,4 +48,6 @@ def vc1_base(options: EncoderOptions) -> TorchEncoder:
         path = resolve_weights(SOURCE, options.weights)
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
         vit, sha = vc1_vit(ckpt.get("model", ckpt)), sha256_file(path)
-    return TorchEncoder("vc1_base", "global", (1, 768), Tokens(vit, cls=True), PREPROCESS, sha, options.dtype)
+    return TorchEncoder(
+        "vc1_base", "global", (1, 768), Tokens(vit, cls=True), PREPROCESS, sha, options.dtype
+    )
