@@ -169,6 +169,7 @@ def run_rollouts(
     episodes: list[Episode] = []
     recorded: list[tuple[Episode, np.ndarray]] = []
     env_seconds = 0.0
+    before = dict(getattr(actor, "timings", {}))  # the actor's clocks run across calls
     bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
     for start in range(0, len(jobs), len(hosts)):
         wave = jobs[start : start + len(hosts)]
@@ -182,5 +183,6 @@ def run_rollouts(
         bar.update(len(wave))
         bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.2f}")
     bar.close()
-    timings = {"env": env_seconds, **getattr(actor, "timings", {})}
+    spent = {k: v - before.get(k, 0.0) for k, v in getattr(actor, "timings", {}).items()}
+    timings = {"env": env_seconds, **spent}
     return episodes, recorded, timings

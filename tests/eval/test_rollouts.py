@@ -79,7 +79,9 @@ def test_trained_policy_rolls_out_on_two_tasks_and_two_conditions(tiny_store, tr
     for entry in summary["conditions"].values():
         assert entry["episodes"] == 4 and 0.0 <= entry["success"] <= 1.0
         assert set(entry["per_task"]) == {"button-press", "drawer-open"}
-    assert summary["timings"]["id"]["encode"] > 0 and summary["timings"]["id"]["policy"] > 0
+    for condition in ("id", "lighting"):
+        times = summary["timings"][condition]
+        assert 0 < times["encode"] < times["total"] and 0 < times["policy"] < times["total"]
 
 
 def test_online_features_equal_stored(tiny_store, trained):
