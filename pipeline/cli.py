@@ -16,9 +16,13 @@ app = typer.Typer(
     "learn and generalise best. Stages run through `dvc repro`; these commands run one piece.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help texts show [default: ...] literally
 )
 
 ParamsOption = Annotated[Path, typer.Option("--params", "-p", help="The params file to read.")]
+DemosOption = Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")]
+MetricsOption = Annotated[Path | None, typer.Option(help="Where to write the run's metrics JSON.")]
+ProgressOption = Annotated[bool, typer.Option(help="Show a progress bar.")]
 
 
 def clear_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -63,13 +67,11 @@ def render(
             help="Folder for one contact sheet per task [default: data/previews/<suite>]."
         ),
     ] = None,
-    metrics: Annotated[
-        Path | None, typer.Option(help="Where to write the run summary JSON.")
-    ] = None,
+    metrics: MetricsOption = None,
     overwrite: Annotated[
         bool, typer.Option(help="Replace an existing store once the new one is done.")
     ] = False,
-    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    progress: ProgressOption = True,
 ) -> None:
     """Render scripted-expert demonstrations into a demo store (resumes an interrupted run)."""
     from pipeline.config import load_params
@@ -121,13 +123,11 @@ def encode(
         Path | None,
         typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr]."),
     ] = None,
-    metrics: Annotated[
-        Path | None, typer.Option(help="Where to write the run summary JSON.")
-    ] = None,
+    metrics: MetricsOption = None,
     overwrite: Annotated[
         bool, typer.Option(help="Replace an existing store once the new one is done.")
     ] = False,
-    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    progress: ProgressOption = True,
 ) -> None:
     """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
     from pipeline.config import load_params
@@ -151,12 +151,10 @@ def encode(
 @app.command()
 @clear_errors
 def train(
-    encoder: Annotated[str, typer.Option(help="An encoder under `train.encoders`, or `blind`.")],
-    seed: Annotated[int, typer.Option(help="Training seed (one of `train.seeds`).")] = 0,
+    encoder: Annotated[str, typer.Option(help="An encoder of `sweep.encoders`, or `blind`.")],
+    seed: Annotated[int, typer.Option(help="Training seed (one of `sweep.seeds`).")] = 0,
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[
-        Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")
-    ] = None,
+    demos: DemosOption = None,
     features: Annotated[
         Path | None,
         typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr]."),
@@ -165,11 +163,9 @@ def train(
         Path | None,
         typer.Option(help="Output folder [default: data/models/policy/<suite>/<encoder>/<seed>]."),
     ] = None,
-    metrics: Annotated[
-        Path | None, typer.Option(help="Where to write the final metrics JSON.")
-    ] = None,
+    metrics: MetricsOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing trained policy.")] = False,
-    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    progress: ProgressOption = True,
 ) -> None:
     """Train a BAKU-style policy from cached features (resumes an interrupted run)."""
     from pipeline.config import load_params
@@ -190,9 +186,7 @@ def evaluate(
     ],
     seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[
-        Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")
-    ] = None,
+    demos: DemosOption = None,
     policy: Annotated[
         Path | None, typer.Option(help="Policy checkpoint folder [default: the train stage's].")
     ] = None,
@@ -200,11 +194,9 @@ def evaluate(
         Path | None,
         typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
     ] = None,
-    metrics: Annotated[
-        Path | None, typer.Option(help="Where to write the summary JSON for DVC.")
-    ] = None,
+    metrics: MetricsOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing evaluation.")] = False,
-    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    progress: ProgressOption = True,
 ) -> None:
     """Roll a trained policy out in the live simulator under every condition of `evaluate`."""
     from pipeline.config import load_params
@@ -255,9 +247,7 @@ def report(
     slot_galleries: Annotated[
         Path, typer.Option(help="Folder searched for slot mask galleries (*/gallery.png).")
     ] = Path("data/models/slots"),
-    metrics: Annotated[
-        Path | None, typer.Option(help="Where to write the headline metrics JSON.")
-    ] = None,
+    metrics: MetricsOption = None,
 ) -> None:
     """Tables in the paper's layout, bar charts and galleries, as Markdown and offline HTML."""
     from pipeline.config import load_params
