@@ -172,6 +172,14 @@ stages:
     metrics:
       - data/metrics/report.json
 
+  plots_template:
+    cmd: python stages/plots_template.py --out data/plots/template.html
+    deps:
+      - stages/plots_template.py
+      - pipeline/report/plots_template.py
+    outs:
+      - data/plots/template.html
+
   pretrain:
     foreach: ${pretrain}
     do:

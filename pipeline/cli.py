@@ -270,6 +270,19 @@ def report(
     write_metrics(metrics, result)
 
 
+@app.command("plots-template")
+@clear_errors
+def plots_template(
+    out: Annotated[Path, typer.Option(help="Where to write the template.")] = Path(
+        "data/plots/template.html"
+    ),
+) -> None:
+    """Write the offline HTML template that `dvc plots show` uses (see `.dvc/config`)."""
+    from pipeline.report.plots_template import write_plots_template
+
+    typer.echo(f"DVC plots template -> {write_plots_template(out)}")
+
+
 @app.command()
 @clear_errors
 def profile(

@@ -277,8 +277,10 @@ class EvalConfig:
     """Rollouts per task and condition (paper: 50)."""
     horizon: int = 300
     """Step cap per rollout (MetaWorld's limit is 500)."""
+    envs: int = 2
+    """Envs stepped in lockstep: the encoder and the policy see them as one batch."""
     workers: int = 2
-    """Env worker processes; 0 steps the env in this process."""
+    """Processes the envs are spread over; 0 steps them all in this process."""
     videos_per_condition: int = 1
     """Rollout videos kept per condition."""
     seed: int = 0
@@ -289,7 +291,7 @@ class EvalConfig:
     """Frames of a replayed demonstration whose online features must equal the stored ones."""
 
     def __post_init__(self) -> None:
-        for name in ("episodes_per_task", "horizon"):
+        for name in ("episodes_per_task", "horizon", "envs"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("workers", "videos_per_condition", "check_frames"):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -139,3 +140,10 @@ def check_writable(path: Path) -> None:
         probe.unlink()
     except OSError as error:
         raise StoreError(f"cannot write to {parent}: {error.strerror or error}") from error
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write `text` to `path` through a temporary file and a rename (no half-written file)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -126,11 +126,15 @@ def evaluate(
     demos = DemoStore(demos_path or Path("data/demos") / cfg.suite)
     actor, check = build_actor(params, encoder_name, seed, demos, policy)
     settings = demo_settings(demos)
+    if not getattr(getattr(actor, "encoder", None), "needs_segmentation", False):
+        settings = replace(
+            settings, segmentation=False
+        )  # the policy never sees it: skip its render
     instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
     rows, timings = [], {}
     for condition in cfg.conditions:
         hosts = start_hosts(
-            cfg.workers, condition, "train" if condition == "id" else "eval", settings
+            cfg.workers, cfg.envs, condition, "train" if condition == "id" else "eval", settings
         )
         try:
             started = time.perf_counter()

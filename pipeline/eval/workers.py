@@ -1,6 +1,7 @@
 """Environments stepping in worker processes (or in this process), under a visual condition.
 
-A worker owns one env at a time (rebuilt when task or scene value changes), answers `reset`,
+Each env slot (an `EnvHost`) owns one env at a time (rebuilt when task or scene value changes);
+a worker process serves several slots. A slot answers `reset`,
 `step` (apply an action) and `expert` (apply its own scripted expert's action), and returns what
 the policy side needs: one frame (and segmentation map) per camera, proprio, state, success.
 """
@@ -61,49 +62,64 @@ class EnvHost:
         self.cache.close()
 
 
-def _serve(conn: Any, condition: str, pool: str, settings: RenderSettings) -> None:
-    host = EnvHost(condition, pool, settings)
+def _serve(conn: Any, condition: str, pool: str, settings: RenderSettings, n_envs: int) -> None:
+    hosts: list[EnvHost] = []
     try:
+        hosts = [EnvHost(condition, pool, settings) for _ in range(n_envs)]
         while True:
-            command, args = conn.recv()
+            env, command, args = conn.recv()
             if command == "close":
                 break
-            conn.send(getattr(host, command)(*args))
+            conn.send(getattr(hosts[env], command)(*args))
     except (EOFError, KeyboardInterrupt):
         pass
     finally:
-        host.close()
+        for host in hosts:
+            host.close()
         conn.close()
 
 
-class ProcessHost:
-    """An `EnvHost` in a worker process; calls are split into send and receive to run in parallel."""
+class Worker:
+    """A process that owns `n_envs` `EnvHost`s and answers calls in the order they were sent."""
 
-    def __init__(self, condition: str, pool: str, settings: RenderSettings) -> None:
+    def __init__(self, condition: str, pool: str, settings: RenderSettings, n_envs: int) -> None:
         ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(
-            target=_serve, args=(child, condition, pool, settings), daemon=True
+            target=_serve, args=(child, condition, pool, settings, n_envs), daemon=True
         )
         self.process.start()
         child.close()
 
-    def send(self, command: str, *args: Any) -> None:
-        self.conn.send((command, args))
-
-    def receive(self) -> Any:
-        if not self.conn.poll(600):
-            raise TimeoutError("an env worker did not answer within 600 s")
-        return self.conn.recv()
-
     def close(self) -> None:
         try:
-            self.conn.send(("close", ()))
+            self.conn.send((0, "close", ()))
         except (BrokenPipeError, OSError):
             pass
         self.process.join(timeout=10)
         if self.process.is_alive():
             self.process.terminate()
+
+
+class ProcessHost:
+    """One env of a `Worker`; calls are split into send and receive so that workers run in
+    parallel. Receives must follow the order of sends on the same worker (the rollout loop
+    sends to every live env, then receives from each in the same order)."""
+
+    def __init__(self, worker: Worker, env: int) -> None:
+        self.worker, self.env = worker, env
+
+    def send(self, command: str, *args: Any) -> None:
+        self.worker.conn.send((self.env, command, args))
+
+    def receive(self) -> Any:
+        if not self.worker.conn.poll(600):
+            raise TimeoutError("an env worker did not answer within 600 s")
+        return self.worker.conn.recv()
+
+    def close(self) -> None:
+        if self.env == 0:
+            self.worker.close()
 
 
 class LocalHost:
@@ -123,10 +139,16 @@ class LocalHost:
         self.host.close()
 
 
-def start_hosts(n_workers: int, condition: str, pool: str, settings: RenderSettings) -> list[Any]:
-    """`n_workers` worker processes, or one in-process host when `n_workers` is 0."""
-    if n_workers < 0:
-        raise ValueError(f"workers must be >= 0, got {n_workers}")
+def start_hosts(
+    n_workers: int, n_envs: int, condition: str, pool: str, settings: RenderSettings
+) -> list[Any]:
+    """`n_envs` envs stepped in lockstep, spread over `n_workers` processes (0: this process)."""
+    if n_workers < 0 or n_envs < 1:
+        raise ValueError(f"need workers >= 0 and envs >= 1, got workers={n_workers}, envs={n_envs}")
     if n_workers == 0:
-        return [LocalHost(condition, pool, settings)]
-    return [ProcessHost(condition, pool, settings) for _ in range(n_workers)]
+        return [LocalHost(condition, pool, settings) for _ in range(n_envs)]
+    n_workers = min(n_workers, n_envs)
+    shares = [len(range(w, n_envs, n_workers)) for w in range(n_workers)]
+    workers = [Worker(condition, pool, settings, share) for share in shares]
+    # env i lives on worker i % n_workers, as its (i // n_workers)-th env
+    return [ProcessHost(workers[i % n_workers], i // n_workers) for i in range(n_envs)]

@@ -1,4 +1,7 @@
-"""Rollout throughput with 0 (in-process), 1 and 2 env workers against a bare env + render loop.
+"""Rollout throughput by (workers, envs per wave) against a bare env + render loop.
+
+Workers 0 steps every env in this process; envs > 1 batches the encoder and the policy over
+the envs of a wave.
 
 Run: `pytest tests/bench/bench_rollout.py -m bench -s`. Same task, camera, size and quality on
 every side; the rollout side also runs the frozen encoder and the policy every step. Prints
@@ -26,7 +29,8 @@ from pipeline.policies.normalize import Normalizer
 from pipeline.policies.runner import PolicyRunner
 
 SETTINGS = RenderSettings(("corner2",), 128, 128, "fast")
-TASK, STEPS, EPISODES = "drawer-open", 60, 4
+TASK, STEPS, EPISODES = "drawer-open", 60, 8
+LAYOUTS = [(0, 1), (1, 1), (2, 2), (0, 8), (2, 8)]  # (workers, envs)
 INSTRUCTION = "open the drawer"
 
 
@@ -54,8 +58,8 @@ def actor() -> PolicyActor:
     return PolicyActor(PolicyRunner(bundle), encoder, SETTINGS.cameras)
 
 
-def rollouts(workers: int) -> tuple[float, dict]:
-    hosts = start_hosts(workers, "id", "train", SETTINGS)
+def rollouts(workers: int, envs: int) -> tuple[float, dict]:
+    hosts = start_hosts(workers, envs, "id", "train", SETTINGS)
     act = actor()
     try:
         jobs = [Job(TASK, i, 1000 + i) for i in range(EPISODES)]
@@ -74,19 +78,20 @@ def rollouts(workers: int) -> tuple[float, dict]:
 @pytest.mark.bench
 def test_rollout_workers_vs_bare_loop():
     torch.set_num_threads(1)
-    bare, runs = [], {0: [], 1: [], 2: []}
+    bare, runs = [], {layout: [] for layout in LAYOUTS}
     shares = {}
     for _ in range(2):
         bare.append(bare_loop())
-        for workers in runs:
-            speed, per_step = rollouts(workers)
-            runs[workers].append(speed)
-            shares[workers] = per_step
+        for layout in runs:
+            speed, per_step = rollouts(*layout)
+            runs[layout].append(speed)
+            shares[layout] = per_step
     b = statistics.median(bare)
     print(f"\nbare env + render loop: {b:.1f} steps/s ({TASK}, 1 camera, 128 px, fast)")
-    for workers, speeds in runs.items():
+    for (workers, envs), speeds in runs.items():
         s = statistics.median(speeds)
-        parts = ", ".join(f"{k} {v:.1f} ms" for k, v in shares[workers].items())
+        parts = ", ".join(f"{k} {v:.1f} ms" for k, v in shares[(workers, envs)].items())
         print(
-            f"rollouts, {workers} worker(s): {s:.1f} steps/s, ratio {s / b:.2f}; per step: {parts}"
+            f"rollouts, {workers} worker(s) x {envs} env(s) per wave: {s:.1f} steps/s, "
+            f"ratio {s / b:.2f}; per env step: {parts}"
         )

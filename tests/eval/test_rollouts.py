@@ -23,10 +23,10 @@ EVAL = EvalConfig(conditions=("id", "lighting"), episodes_per_task=2, horizon=15
 OPTIONS = EncoderOptions(image_size=64)
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-def test_expert_through_the_loop_succeeds(tiny_store, workers):
+@pytest.mark.parametrize("workers,envs", [(0, 1), (0, 3), (2, 3)])
+def test_expert_through_the_loop_succeeds(tiny_store, workers, envs):
     demos = DemoStore(tiny_store)
-    hosts = start_hosts(workers, "distractors-easy", "eval", demo_settings(demos))
+    hosts = start_hosts(workers, envs, "distractors-easy", "eval", demo_settings(demos))
     try:
         jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
         episodes, videos, timings = run_rollouts(hosts, jobs, ExpertActor(), demos.attrs["instructions"],
