@@ -22,11 +22,11 @@ encoders:
     image_size: 96
   efficientnet_lite0_dense:
     image_size: 96    # a 6x6 grid of 112-d cells
-  # object-centric references over the same backbone's stride-16 map (14x14 at 224 px)
+  # object-centric references over the same backbone's stride-16 map (10x10 at 160 px)
   kmeans_slots:
-    image_size: 224
+    image_size: 160
   oracle_slots:       # features pooled inside MuJoCo's ground-truth masks: the bound for slots
-    image_size: 224
+    image_size: 160
 
 encode:
   suite: metaworld
@@ -43,7 +43,7 @@ sweep:
 pretrain:
   dinosaur:
     model: dinosaur
-    image_size: 224
+    image_size: 160
     n_slots: 8
     steps: 3200
     schedule_steps: 100000   # a nearly constant rate: with decay to 0 the masks never split
@@ -53,11 +53,11 @@ pretrain:
     log_every: 50
   videosaur:
     model: videosaur
-    image_size: 224
+    image_size: 160
     n_slots: 8
     steps: 3000
     schedule_steps: 100000
-    batch_size: 32
+    batch_size: 16            # clips of 3 frames: 48 frames a step
     lr: 0.0004
     warmup_steps: 100
     clip_len: 3
@@ -66,10 +66,10 @@ pretrain:
 
 train:
   suite: metaworld
-  history: 4
+  history: 2
   chunk: 10
-  width: 256
-  layers: 4
+  width: 192
+  layers: 3
   heads: 4
   head_hidden: 256
   dropout: 0.1
@@ -87,8 +87,9 @@ train:
 evaluate:
   suite: metaworld
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
-  episodes_per_task: 5
-  horizon: 250
+  episodes_per_task: 4
+  horizon: 200
+  envs: 12          # every task x episode of a condition in one wave: one encoder batch of 12
   workers: 2
   videos_per_condition: 1
   seed: 0

@@ -57,6 +57,7 @@ evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 50
   horizon: 500
+  envs: 16
   workers: 8
   videos_per_condition: 2
   seed: 0

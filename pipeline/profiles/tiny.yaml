@@ -29,6 +29,7 @@ evaluate:
   conditions: [id]
   episodes_per_task: 1
   horizon: 10
+  envs: 1
   workers: 0
   videos_per_condition: 0
   check_frames: 2
