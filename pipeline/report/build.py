@@ -21,6 +21,7 @@ from pipeline.report.tables import (
     COLUMNS,
     generalization_table,
     load_summaries,
+    environment_table,
     markdown,
     per_task_table,
 )
@@ -54,7 +55,9 @@ def _md_to_html_table(md: str) -> str:
     return "\n".join(out + ["</table>"])
 
 
-def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> dict[str, Any]:
+def build_report(
+    eval_root: Path, out: Path, images: list[Path], title: str, suite: str = "metaworld"
+) -> dict[str, Any]:
     """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns metrics."""
     summaries = load_summaries(eval_root)
     if not summaries:
@@ -64,6 +67,8 @@ def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> 
     out.mkdir(parents=True, exist_ok=True)
     general = generalization_table(summaries)
     tasks = per_task_table(summaries)
+    environments = environment_table({suite: general})
+    env_columns = list(next(iter(environments.values()), {}))
     task_names = sorted({t for row in tasks.values() for t in row})
     columns = [c for c in COLUMNS if any(c in row for row in general.values())]
     charts = [bar_chart(general, columns, out / "generalization.png", "Success under visual shifts"),
@@ -83,7 +88,8 @@ def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> 
     }
     header = (f"{date.today().isoformat()}, {_machine()}; {seeds[-1]} seed(s) per encoder, "
               f"{max(v or 0 for v in episodes.values())} in-distribution episodes per seed")  # fmt: skip
-    md = [f"# {title}", "", header, "", "## Generalization (mean ± std over seeds)", "",
+    md = [f"# {title}", "", header, "", "## Success per environment, in distribution (mean ± std over seeds)",
+          "", markdown(environments, env_columns), "", "## Generalization (mean ± std over seeds)", "",
           markdown(general, columns), "", "## In-distribution success per task", "",
           markdown(tasks, task_names), ""]  # fmt: skip
     md += [f"![{p.stem}]({p.name})" for p in charts + kept]
@@ -92,6 +98,8 @@ def build_report(eval_root: Path, out: Path, images: list[Path], title: str) -> 
     ]
     (out / "report.md").write_text("\n".join(md) + "\n")
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(header)}</p>",
+            "<h2>Success per environment, in distribution (mean ± std over seeds)</h2>",
+            _md_to_html_table(markdown(environments, env_columns)),
             "<h2>Generalization (mean ± std over seeds)</h2>", _md_to_html_table(markdown(general, columns)),
             "<h2>In-distribution success per task</h2>", _md_to_html_table(markdown(tasks, task_names))]  # fmt: skip
     body += [f"<h3>{html.escape(p.stem)}</h3>{_inline_png(p)}" for p in charts + kept]

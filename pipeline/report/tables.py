@@ -63,6 +63,26 @@ def generalization_table(
     return table
 
 
+SUITE_TITLES = {"metaworld": "MetaWorld", "libero": "LIBERO-90"}
+
+
+def environment_table(
+    suites: dict[str, dict[str, dict[str, tuple[float, float]]]],
+) -> dict[str, dict[str, tuple[float, float]]]:
+    """suite -> generalization table  ->  encoder -> environment -> in-distribution (mean, std);
+    with more than one suite, an Average column (mean of the suites' means)."""
+    table: dict[str, dict[str, tuple[float, float]]] = defaultdict(dict)
+    for suite, general in suites.items():
+        for encoder, row in general.items():
+            if "ID" in row:
+                table[encoder][SUITE_TITLES.get(suite, suite)] = row["ID"]
+    if len(suites) > 1:
+        for row in table.values():
+            if len(row) == len(suites):
+                row["Average"] = (float(np.mean([m for m, _ in row.values()])), float("nan"))
+    return dict(table)
+
+
 def per_task_table(
     summaries: dict[str, list[dict[str, Any]]], condition: str = ID
 ) -> dict[str, dict[str, tuple[float, float]]]:
@@ -93,7 +113,8 @@ def markdown(
             if c not in row:
                 cells.append("")
                 continue
-            text = f"{row[c][0]:.2f} ± {row[c][1]:.2f}"
+            mean, std = row[c]
+            text = f"{mean:.2f}" if np.isnan(std) else f"{mean:.2f} ± {std:.2f}"
             cells.append(f"**{text}**" if row[c][0] == best[c] else text)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -7,7 +7,13 @@ import json
 import pytest
 
 from pipeline.report.build import build_report
-from pipeline.report.tables import generalization_table, markdown, per_task_table, seed_scores
+from pipeline.report.tables import (
+    environment_table,
+    generalization_table,
+    markdown,
+    per_task_table,
+    seed_scores,
+)
 
 
 def summary(encoder, seed, ids, easy, hard, tex, light):
@@ -36,6 +42,16 @@ def test_mean_and_std_over_seeds_and_markdown():
     assert per_task_table(runs)["blind"]["a"] == (0.2, 0.0)
 
 
+def test_environment_table_averages_suites():
+    metaworld = {"slots": {"ID": (1.0, 0.0)}, "blind": {"ID": (0.2, 0.1)}}
+    libero = {"slots": {"ID": (0.6, 0.1)}}
+    table = environment_table({"metaworld": metaworld, "libero": libero})
+    assert table["slots"]["MetaWorld"] == (1.0, 0.0) and table["slots"]["LIBERO-90"] == (0.6, 0.1)
+    assert table["slots"]["Average"][0] == pytest.approx(0.8)
+    assert "Average" not in table["blind"]  # not run on every suite: no average
+    assert "Average" not in environment_table({"metaworld": metaworld})["slots"]
+
+
 def test_report_files(tmp_path):
     root = tmp_path / "eval"
     for encoder, seed, v in [("global", 0, 1.0), ("global", 1, 0.9), ("blind", 0, 0.4)]:
@@ -46,7 +62,8 @@ def test_report_files(tmp_path):
     assert metrics["global"]["ID"] == pytest.approx(0.95)
     html = (tmp_path / "report" / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table>" in html and "://" not in html
-    assert "| global |" in (tmp_path / "report" / "report.md").read_text()
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| global |" in md and "| encoder | MetaWorld |" in md
 
 
 def test_no_evaluations_is_a_clear_error(tmp_path):
