@@ -265,9 +265,7 @@ def report(
         render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png"
     )
     images = [gallery, *sorted(slot_galleries.glob("*/gallery.png"))]
-    result = build_report(
-        evals or Path("data/eval") / suite, out, images, f"manirep: {suite}", suite
-    )
+    result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}")
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
 
