@@ -245,7 +245,7 @@ def report(
     ] = None,
     out: Annotated[Path, typer.Option(help="Report folder.")] = Path("data/report"),
     slot_galleries: Annotated[
-        Path, typer.Option(help="Folder searched for slot mask galleries (*/gallery.png).")
+        Path, typer.Option(help="Folder searched for slot mask galleries (*/masks.png).")
     ] = Path("data/models/slots"),
     metrics: MetricsOption = None,
 ) -> None:
@@ -264,7 +264,7 @@ def report(
     gallery = condition_gallery(
         render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png"
     )
-    images = [gallery, *sorted(slot_galleries.glob("*/gallery.png"))]
+    images = [gallery, *sorted(slot_galleries.glob("*/masks.png"))]
     result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}")
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)

@@ -74,11 +74,11 @@ def build_report(
     charts = [bar_chart(general, columns, out / "generalization.png", "Success under visual shifts"),
               bar_chart(tasks, task_names, out / "per_task.png", "In-distribution success per task")]  # fmt: skip
     kept = []
-    for image in images:
-        if image.is_file():
-            kept.append(out / image.name)
-            if image.resolve() != kept[-1].resolve():
-                shutil.copyfile(image, kept[-1])
+    for image in (i for i in images if i.is_file()):
+        same_name = sum(i.name == image.name for i in images) > 1
+        kept.append(out / (f"{image.parent.name}-{image.name}" if same_name else image.name))
+        if image.resolve() != kept[-1].resolve():
+            shutil.copyfile(image, kept[-1])
     videos = [Path(os.path.relpath(v, out)) for v in sorted(eval_root.glob("*/*/videos/*.mp4"))]
     seeds = sorted({len(runs) for runs in summaries.values()})
     episodes = {

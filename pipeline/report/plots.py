@@ -17,7 +17,7 @@ def bar_chart(
     """Grouped bars: one group per column, one bar per encoder."""
     encoders = list(table)
     width = 0.8 / max(1, len(encoders))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(columns), 3.6))
+    fig, ax = plt.subplots(figsize=(3.4 + 1.4 * len(columns), 3.6))
     x = np.arange(len(columns))
     for i, encoder in enumerate(encoders):
         means = [table[encoder].get(c, (np.nan, 0))[0] for c in columns]
@@ -34,7 +34,7 @@ def bar_chart(
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate")
     ax.set_title(title)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)

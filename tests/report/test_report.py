@@ -58,11 +58,18 @@ def test_report_files(tmp_path):
         folder = root / encoder / str(seed)
         folder.mkdir(parents=True)
         (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
-    metrics = build_report(root, tmp_path / "report", [], "test")
+    galleries = []
+    for model in ("dinosaur", "videosaur"):
+        (tmp_path / "slots" / model).mkdir(parents=True)
+        galleries.append(tmp_path / "slots" / model / "masks.png")
+        galleries[-1].write_bytes((tmp_path / "eval" / "global" / "0" / "summary.json").read_bytes())
+    metrics = build_report(root, tmp_path / "report", galleries, "test")
     assert metrics["global"]["ID"] == pytest.approx(0.95)
     html = (tmp_path / "report" / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table>" in html and "://" not in html
     md = (tmp_path / "report" / "report.md").read_text()
+    for model in ("dinosaur", "videosaur"):  # galleries of the same file name keep both
+        assert f"![{model}-masks]({model}-masks.png)" in md
     assert "| global |" in md and "| encoder | MetaWorld |" in md
 
 
