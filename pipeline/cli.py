@@ -31,7 +31,8 @@ def clear_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     from pipeline.registry import UnknownNameError
     from pipeline.storage import StoreError
 
-    expected = (ConfigError, UnknownNameError, StoreError, FileExistsError, ValueError, KeyError)
+    expected = (ConfigError, UnknownNameError, StoreError, FileExistsError, FileNotFoundError,
+                ValueError, KeyError)  # fmt: skip
 
     @wraps(fn)
     def run(*args: Any, **kwargs: Any) -> Any:

@@ -54,3 +54,21 @@ def test_unknown_suite_exit_2(tmp_path):
 def test_missing_store_exit_2(tmp_path):
     result = runner.invoke(app, ["info", str(tmp_path / "none")])
     assert result.exit_code == 2 and "does not exist" in result.output
+
+
+def test_evaluate_unknown_encoder_names_the_known_ones(tmp_path, tiny_store):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"encoders": {"efficientnet_lite0": {"image_size": 64}}}))
+    result = runner.invoke(app, ["evaluate", "--encoder", "nope", "-p", str(params), "--demos",
+                                 str(tiny_store), "--out", str(tmp_path / "e")])  # fmt: skip
+    assert result.exit_code == 2 and "no encoder 'nope'" in result.output
+    assert "efficientnet_lite0" in result.output and not (tmp_path / "e").exists()
+
+
+def test_missing_policy_checkpoint_exit_2(tmp_path, tiny_store):
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"encoders": {"efficientnet_lite0": {"image_size": 64}}}))
+    result = runner.invoke(app, ["evaluate", "--encoder", "efficientnet_lite0", "-p", str(params),
+                                 "--demos", str(tiny_store), "--policy", str(tmp_path / "none"),
+                                 "--out", str(tmp_path / "e")])  # fmt: skip
+    assert result.exit_code == 2 and "run the train stage" in result.output

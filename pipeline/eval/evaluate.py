@@ -85,11 +85,12 @@ def build_actor(
     if encoder_name == EXPERT:
         return ExpertActor(), {}
     suite = params.evaluate.suite
+    # an unknown encoder name fails here, listing the known ones, before any checkpoint is read
+    family, options = params.encoder_options(encoder_name) if encoder_name != BLIND else ("", None)
     bundle = load_checkpoint(policy or policy_dir(suite, encoder_name, seed) / "policy")
     runner = PolicyRunner(bundle, aggregate=params.evaluate.aggregate)
     if encoder_name == BLIND:
         return PolicyActor(runner, None, demos.cameras), {}
-    family, options = params.encoder_options(encoder_name)
     encoder = build_encoder(family, options)
     attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
              "weights_sha256": encoder.weights_sha256}  # fmt: skip
