@@ -3,8 +3,9 @@
 Sequence: [task] then, for each of H steps, [tokens of view 1] ... [tokens of view V] [proprio]
 [action]; a causal minGPT trunk; a deterministic MLP head on every action token predicts a chunk
 of C future actions. Global (N = 1), dense (N patches) and slot (N = K) inputs enter the same way:
-a per-kind linear projection to the model width, plus learned position embeddings over the
-sequence (which tell patches, views and steps apart), so no kind is favoured.
+a standardisation per view, token and dim (statistics of the training frames, kept as buffers
+in the checkpoint), a per-kind linear projection to the model width, plus learned position
+embeddings over the sequence (which tell patches, views and steps apart), so no kind is favoured.
 Shape legend: B batch, H history, V views, N tokens per view, D token dim, P proprio, E text dim,
 W model width, L sequence length, C chunk, A action dim.
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -93,6 +95,9 @@ class BakuPolicy(nn.Module):
         self.cfg = cfg
         w = cfg.width
         self.image_proj = nn.Linear(cfg.token_dim, w) if cfg.kind != "blind" else None
+        stats_shape = (cfg.views, cfg.tokens, cfg.token_dim)
+        self.register_buffer("token_mean", torch.zeros(stats_shape))
+        self.register_buffer("token_std", torch.ones(stats_shape))
         self.proprio_proj = nn.Linear(cfg.proprio_dim, w)
         self.task_proj = nn.Linear(cfg.text_dim, w)
         self.action_token = nn.Parameter(torch.zeros(1, 1, w))
@@ -108,6 +113,22 @@ class BakuPolicy(nn.Module):
         nn.init.normal_(self.position, std=0.02)
         nn.init.normal_(self.action_token, std=0.02)
 
+    def fit_token_stats(
+        self, tokens: np.ndarray, frames: np.ndarray, min_std: float = 1e-2
+    ) -> None:
+        """Standardise image tokens with the statistics of `tokens[frames]` ((T, V, N, D) tokens,
+        the training frames' indices), summed in chunks so large float16 stores are not copied."""
+        mean = np.zeros(tuple(self.token_mean.shape))
+        sq = np.zeros_like(mean)
+        for start in range(0, len(frames), 4096):
+            part = np.asarray(tokens[frames[start : start + 4096]], np.float64)
+            mean += part.sum(0)
+            sq += (part**2).sum(0)
+        mean /= len(frames)
+        std = np.sqrt(np.maximum(sq / len(frames) - mean**2, 0.0))
+        self.token_mean.copy_(torch.from_numpy(mean))
+        self.token_std.copy_(torch.from_numpy(np.maximum(std, min_std)))
+
     def sequence(
         self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor
     ) -> torch.Tensor:
@@ -115,6 +136,7 @@ class BakuPolicy(nn.Module):
         b, h = proprio.shape[:2]
         parts = []
         if self.image_proj is not None:
+            tokens = (tokens - self.token_mean) / self.token_std
             image = self.image_proj(tokens).flatten(2, 3)  # (B, H, V*N, W)
             parts.append(image)
         parts.append(self.proprio_proj(proprio)[:, :, None])  # (B, H, 1, W)

@@ -108,6 +108,8 @@ def train_policy(
     )  # noqa: E731
     train_set, val_set = make(train_eps), make(val_eps)
     model = BakuPolicy(arch)
+    if data.tokens is not None:
+        model.fit_token_stats(data.tokens, frames)
     optim = torch.optim.AdamW(
         model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
     )

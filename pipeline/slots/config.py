@@ -113,6 +113,11 @@ class PretrainConfig:
     """Steps between loss-curve rows."""
     cache_batch: int = 32
     """Frames per backbone forward pass when building the feature cache."""
+    crop_views: int = 0
+    """Extra random-crop views per episode cached for training (0: none): with a fixed camera they
+    move the scene around the image so slots cannot bind to fixed regions (`pipeline/slots/augment.py`)."""
+    crop_min_scale: float = 0.6
+    """Smallest crop side as a fraction of the frame's shorter side."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -141,6 +146,11 @@ class PretrainConfig:
         if self.schedule_steps and self.schedule_steps < self.steps:
             raise ValueError(
                 f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) or >= steps ({self.steps})"
+            )
+        if self.crop_views < 0 or not 0.0 < self.crop_min_scale <= 1.0:
+            raise ValueError(
+                f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
+                f"and {self.crop_min_scale}"
             )
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0 (0: every core), got {self.threads}")

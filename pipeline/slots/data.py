@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline.encoders.preprocess import Preprocess
+from pipeline.slots.augment import CropViews, crop
 
 
 class VideoSource(Protocol):
@@ -204,14 +205,22 @@ def upsample_masks(masks: torch.Tensor, grid: tuple[int, int], size: int) -> tor
 
 
 class FeatureCache:
-    """Backbone features of every frame of a list of sources, float16 (T, N, D), built once.
+    """Backbone features of every frame of a list of sources, float16 (T, N, D), built once,
+    and optionally of `CropViews` of every episode, float16 (V, T, N, D) in `views`.
 
-    Stored as `<folder>/<key>.npy` + `<key>.json`, the key a hash of the sources' fingerprints and
-    the backbone's description; an existing cache with the same key is reused.
+    Stored as `<folder>/<key>.npy` + `<key>.json` (crop views: `<key>-views-<digest>.npy`), the key
+    a hash of the sources' fingerprints and the backbone's description; an existing cache with
+    the same key is reused.
     """
 
-    def __init__(self, features: np.ndarray, offsets: list[int], meta: dict[str, Any]) -> None:
-        self.features, self.offsets, self.meta = features, offsets, meta
+    def __init__(
+        self,
+        features: np.ndarray,
+        offsets: list[int],
+        meta: dict[str, Any],
+        views: np.ndarray | None = None,
+    ) -> None:
+        self.features, self.offsets, self.meta, self.views = features, offsets, meta, views
 
     @staticmethod
     def key(sources: list[VideoSource], backbone: FeatureBackbone) -> str:
@@ -229,8 +238,23 @@ class FeatureCache:
         folder: Path,
         batch: int = 32,
         progress: bool = True,
+        crops: CropViews | None = None,
     ) -> FeatureCache:
-        """Load the cache for (sources, backbone) from `folder`, computing it if missing."""
+        """Load the cache for (sources, backbone[, crops]) from `folder`, computing what is missing."""
+        cache = cls._build_frames(sources, backbone, folder, batch, progress)
+        if crops is not None and crops.count > 0:
+            cache.views = cls._build_views(sources, backbone, folder, batch, progress, crops)
+        return cache
+
+    @classmethod
+    def _build_frames(
+        cls,
+        sources: list[VideoSource],
+        backbone: FeatureBackbone,
+        folder: Path,
+        batch: int,
+        progress: bool,
+    ) -> FeatureCache:
         key = cls.key(sources, backbone)
         npy, meta_path = folder / f"{key}.npy", folder / f"{key}.json"
         if npy.is_file() and meta_path.is_file():
@@ -268,6 +292,47 @@ class FeatureCache:
         meta_path.write_text(json.dumps(meta, indent=2))
         return cls(np.load(npy, mmap_mode="r"), offsets, json.loads(meta_path.read_text()))
 
+    @classmethod
+    def _build_views(
+        cls,
+        sources: list[VideoSource],
+        backbone: FeatureBackbone,
+        folder: Path,
+        batch: int,
+        progress: bool,
+        crops: CropViews,
+    ) -> np.ndarray:
+        """(V, T, N, D) features of every episode's crop views, computed once per (key, crops)."""
+        from tqdm.auto import tqdm
+
+        digest = hashlib.sha256(json.dumps(crops.describe(), sort_keys=True).encode()).hexdigest()
+        npy = folder / f"{cls.key(sources, backbone)}-views-{digest[:12]}.npy"
+        if npy.is_file():
+            return np.load(npy, mmap_mode="r")
+        total = sum(int(s.lengths.sum()) for s in sources)
+        n_patches = backbone.grid[0] * backbone.grid[1]
+        out = np.lib.format.open_memmap(
+            str(npy) + ".part", "w+", np.float16, (crops.count, total, n_patches, backbone.dim)
+        )
+        bar = tqdm(total=total * crops.count, unit="frame", desc="cache crop views",
+                   disable=not progress)  # fmt: skip
+        at = 0
+        for index, source in enumerate(sources):
+            for episode, (first, length) in enumerate(zip(source.starts, source.lengths, strict=True)):
+                for start in range(first, first + length, batch):
+                    part = slice(int(start), int(min(start + batch, first + length)))
+                    frames = source.frames(part)
+                    for view in range(crops.count):
+                        box = crops.box(index, episode, view, *frames.shape[1:3])
+                        out[view, at + part.start : at + part.stop] = backbone(crop(frames, box)).numpy()
+                    bar.update((part.stop - part.start) * crops.count)
+            at += int(source.lengths.sum())
+        bar.close()
+        out.flush()
+        del out
+        Path(str(npy) + ".part").rename(npy)
+        return np.load(npy, mmap_mode="r")
+
     def channel_stats(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-channel mean and std over the given frames (training frames only)."""
         x = torch.from_numpy(np.asarray(self.features[np.sort(rows)], dtype=np.float32)).flatten(
@@ -285,7 +350,9 @@ def split_episodes(n_episodes: int, holdout: float, seed: int) -> tuple[np.ndarr
 
 class ClipSampler:
     """Random clips of L frames `step` apart, sources drawn by mixture weight, then uniformly
-    among their clip starts: yields float32 (B, L, N, D) tensors from the cache."""
+    among their clip starts: yields float32 (B, L, N, D) tensors from the cache. When the cache
+    holds crop views, each clip is read from one of the 1 + V views (the frames as they are, or
+    a crop), drawn uniformly."""
 
     def __init__(
         self,
@@ -326,4 +393,9 @@ class ClipSampler:
     def sample(self, batch: int) -> torch.Tensor:
         rows = self.rows(batch)
         x = np.asarray(self.cache.features[rows.reshape(-1)], dtype=np.float32)
+        if self.cache.views is not None:
+            view = self.rng.integers(0, 1 + len(self.cache.views), batch)
+            for b in np.flatnonzero(view):
+                at = slice(b * self.clip_len, (b + 1) * self.clip_len)
+                x[at] = self.cache.views[view[b] - 1, rows[b]]
         return torch.from_numpy(x).reshape(batch, self.clip_len, *x.shape[1:])

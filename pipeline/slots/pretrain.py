@@ -19,6 +19,7 @@ import torch
 
 from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
+from pipeline.slots.augment import CropViews
 from pipeline.slots.data import (
     ClipSampler,
     FeatureCache,
@@ -163,9 +164,9 @@ def pretrain(
         torch.set_num_threads(cfg.threads)
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
-    cache = FeatureCache.build(
-        sources, backbone, cache_dir or out.parent / ".feature-cache", cfg.cache_batch, progress
-    )
+    crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
+    cache = FeatureCache.build(sources, backbone, cache_dir or out.parent / ".feature-cache",
+                               cfg.cache_batch, progress, crops)  # fmt: skip
     splits = [split_episodes(len(s.starts), cfg.holdout_fraction, cfg.seed) for s in sources]
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)

@@ -168,3 +168,28 @@ def test_aggregation_weights_match_the_formula():
     got = runner._next(chunks[2])
     w = np.exp(-0.01 * np.arange(3))
     np.testing.assert_allclose(got[0], np.full(3, (w * [1, 2, 3]).sum() / w.sum()), rtol=1e-6)
+
+
+def test_token_standardisation_is_fitted_and_saved(tmp_path):
+    cfg = small("slots", views=1)
+    model = BakuPolicy(cfg).eval()
+    rng = np.random.default_rng(0)
+    tokens = (rng.normal(3.0, 0.05, (50, 1, *KINDS["slots"])) + np.arange(24)).astype(np.float16)
+    frames = np.arange(0, 50, 2)
+    model.fit_token_stats(tokens, frames)
+    expected = tokens[frames].astype(np.float64)
+    torch.testing.assert_close(model.token_mean, torch.from_numpy(expected.mean(0)).float())
+    torch.testing.assert_close(
+        model.token_std, torch.from_numpy(np.maximum(expected.std(0), 1e-2)).float()
+    )
+    # a shift by the fitted mean does not change what the trunk sees
+    x = inputs(cfg)
+    shifted = (x[0] * model.token_std + model.token_mean, *x[1:])
+    torch.testing.assert_close(model(*shifted), BakuPolicy.forward(model, *shifted))
+    bundle = PolicyBundle(model, Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
+                          Normalizer(np.zeros(3, np.float32), np.ones(3, np.float32)), ["a"],
+                          np.zeros((1, 8), np.float32), {}, {})  # fmt: skip
+    save_checkpoint(tmp_path / "p", bundle)
+    loaded = load_checkpoint(tmp_path / "p").model
+    torch.testing.assert_close(loaded.token_mean, model.token_mean, rtol=0, atol=0)
+    torch.testing.assert_close(loaded(*shifted), model(*shifted), rtol=0, atol=0)

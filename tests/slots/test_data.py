@@ -47,6 +47,30 @@ def test_clip_sampler_stays_inside_episodes_and_follows_weights(tiny_store, back
     assert sampler.sample(4).shape == (4, 3, 16, 112)
 
 
+def test_crop_views_are_cached_per_episode_and_sampled(tiny_store, backbone, tmp_path):
+    from pipeline.slots.augment import CropViews, crop
+
+    source = DemoSource(tiny_store, "corner2")
+    crops = CropViews(2, 0.5, seed=0)
+    cache = FeatureCache.build([source], backbone, tmp_path, batch=16, progress=False, crops=crops)
+    assert cache.views.shape == (2, *cache.features.shape)
+    first = int(source.starts[1])
+    frames = source.frames(slice(first, first + 2))
+    box = crops.box(0, 1, 1, *frames.shape[1:3])
+    assert box == crops.box(0, 1, 1, *frames.shape[1:3]) and box[2] >= 0.5 * min(frames.shape[1:3])
+    expected = backbone(crop(frames, box)).numpy().astype(np.float16)
+    np.testing.assert_allclose(cache.views[1, first : first + 2], expected, rtol=1e-2, atol=1e-2)
+    again = FeatureCache.build([source], backbone, tmp_path, progress=False, crops=crops)
+    assert len(list(tmp_path.glob("*.npy"))) == 2 and again.views.shape == cache.views.shape
+    sampler = ClipSampler(cache, [source], [np.arange(len(source.starts))], [1.0], 1, 1, seed=0)
+    batch = sampler.sample(64).numpy()[:, 0].astype(np.float16)  # (B, N, D)
+    rows = ClipSampler(cache, [source], [np.arange(len(source.starts))], [1.0], 1, 1, 0).rows(64)
+    plain = (batch == np.asarray(cache.features)[rows[:, 0]]).all((1, 2))
+    assert 0 < plain.sum() < 64  # some clips come from the frames as they are, the rest from crops
+    with pytest.raises(ValueError, match="min_scale"):
+        CropViews(1, 0.0)
+
+
 def test_split_holds_out_whole_episodes():
     train, held = split_episodes(10, 0.2, seed=0)
     assert len(held) == 2 and not set(train) & set(held) and len(train) + len(held) == 10

@@ -8,7 +8,7 @@ import torch
 
 import pipeline.encoders.families.slots  # noqa: F401  (the families package imports it later)
 from pipeline.encoders.base import ENCODERS, EncoderOptions
-from pipeline.encoders.families.slots import NAMES, kmeans
+from pipeline.encoders.families.slots import GEOMETRY_DIM, NAMES, kmeans, mask_geometry
 
 RNG = np.random.default_rng(0)
 FRAMES = RNG.integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)
@@ -39,6 +39,40 @@ def test_token_and_mask_shapes(encoder):
         p.requires_grad for p in encoder.network.parameters()
     )
     assert encoder.weights_sha256 == "random-init"
+
+
+def test_tokens_end_with_their_masks_geometry(encoder):
+    encoder.reset(2)
+    tokens, masks = encoder.encode_with_masks(FRAMES, SEG)
+    expected = mask_geometry(torch.from_numpy(masks)).numpy()
+    np.testing.assert_allclose(tokens[..., -GEOMETRY_DIM:], expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["kmeans_slots", "oracle_slots"])
+def test_geometry_can_be_switched_off(name):
+    torch.manual_seed(0)
+    on = ENCODERS.get(name)(EncoderOptions(random_init=True, image_size=64))
+    torch.manual_seed(0)
+    off = ENCODERS.get(name)(
+        EncoderOptions(random_init=True, image_size=64, extra={"geometry": False})
+    )
+    assert off.token_shape[1] == on.token_shape[1] - GEOMETRY_DIM
+    np.testing.assert_allclose(
+        off.encode(FRAMES, SEG), on.encode(FRAMES, SEG)[..., :-GEOMETRY_DIM], atol=1e-6
+    )
+    with pytest.raises(ValueError, match="geometry"):
+        ENCODERS.get(name)(EncoderOptions(random_init=True, image_size=64, extra={"geometry": 1}))
+
+
+def test_mask_geometry_of_known_masks():
+    masks = torch.zeros(1, 3, 5, 5)
+    masks[0, 0, 0, 0] = 1.0  # top-left cell
+    masks[0, 1, :, 4] = 1.0  # right column
+    geometry = mask_geometry(masks)[0]  # (K, G): cx, cy, sx, sy, area
+    torch.testing.assert_close(geometry[0], torch.tensor([-1.0, -1.0, 0.0, 0.0, 1 / 6]))
+    cx, cy, sx, sy, area = geometry[1]
+    assert cx == 1.0 and abs(cy) < 1e-6 and sx == 0 and sy > 0.5 and abs(area - 5 / 6) < 1e-6
+    torch.testing.assert_close(geometry[2], torch.zeros(5))  # an empty slot
 
 
 def test_stateless_masks_sum_to_one_over_slots():

@@ -10,8 +10,12 @@ K tokens per frame plus K masks on the patch grid (`mask_shape = (K, h, w)`):
   `weights`); VIDEOSAUR is stateful: `reset(n)` starts n streams, each `encode` call is one step.
 - `dinosaur_dinov2` / `videosaur_dinov2`: released checkpoints (`.ckpt`, `extra['checkpoint']`
   or `weights`) over DINOv2 ViT-B/14 at 224 px; `extra['slots']` gives their slot count.
-Options in `extra`: slots (K), stride (8 or 16, Lite0), iters (k-means), masks ('decoder' or
-'grouping'). Shape legend: B frames, K slots, D token dim, N = h * w patches.
+Every slot token is the slot vector followed by its mask's geometry on the patch grid (centroid
+x and y in [-1, 1], spread x and y, area fraction; `GEOMETRY_DIM` values), so a policy can tell
+where each slot is even when the backbone's features carry little position; `extra.geometry:
+false` gives the bare slot vectors. Options in `extra`: slots (K), stride (8 or 16, Lite0), iters
+(k-means), masks ('decoder' or 'grouping'), geometry. Shape legend: B frames, K slots, D token
+dim, N = h * w patches, G = GEOMETRY_DIM.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pipeline.encoders.torch_encoder import freeze
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
+GEOMETRY_DIM = 5
 NAMES = (
     "kmeans_slots",
     "oracle_slots",
@@ -55,13 +60,15 @@ class SlotEncoder:
         network: nn.Module,
         weights_sha256: str,
         describe: dict[str, Any],
+        geometry: bool = True,
     ) -> None:
         self.name, self.backbone, self.n_slots = name, backbone, n_slots
-        self.token_shape = (n_slots, dim)
+        self.geometry = geometry
+        self.token_shape = (n_slots, dim + (GEOMETRY_DIM if geometry else 0))
         self.mask_shape = (n_slots, *backbone.grid)
         self.network = freeze(network)
         self.weights_sha256 = weights_sha256
-        self.preprocessing = {"backbone": backbone.describe(), **describe}
+        self.preprocessing = {"backbone": backbone.describe(), **describe, "geometry": geometry}
 
     def reset(self, n_streams: int) -> None:
         """Stateless by default: nothing to clear."""
@@ -73,11 +80,14 @@ class SlotEncoder:
     def encode_with_masks(
         self, frames: np.ndarray, seg: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """-> tokens (B, K, D) float32 and masks (B, K, h, w) float32 on the patch grid."""
+        """-> tokens (B, K, D [+ G]) float32 and masks (B, K, h, w) float32 on the patch grid."""
         with torch.inference_mode():
             features = self.backbone(frames)
             tokens, masks = self._slots(features, seg)
-        return tokens.float().numpy(), masks.reshape(len(frames), *self.mask_shape).float().numpy()
+            masks = masks.reshape(len(frames), *self.mask_shape).float()
+            if self.geometry:
+                tokens = torch.cat([tokens.float(), mask_geometry(masks)], dim=-1)
+        return tokens.float().numpy(), masks.numpy()
 
     def _slots(
         self, features: torch.Tensor, seg: np.ndarray | None
@@ -89,6 +99,22 @@ def pool(features: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
     """(B, N, D) features, (B, K, N) non-negative masks -> (B, K, D) mask-weighted means (0 if empty)."""
     mass = masks.sum(-1, keepdim=True)
     return torch.einsum("bkn,bnd->bkd", masks, features) / mass.clamp_min(1e-6)
+
+
+def mask_geometry(masks: torch.Tensor) -> torch.Tensor:
+    """(B, K, h, w) non-negative masks -> (B, K, G): centroid x, y in [-1, 1] (image x to the
+    right, y down), spread (standard deviation) x, y, and the mask's share of the grid's mass.
+    An empty mask gives zeros."""
+    b, k, h, w = masks.shape
+    ys = torch.linspace(-1.0, 1.0, h, dtype=masks.dtype)[:, None].expand(h, w)
+    xs = torch.linspace(-1.0, 1.0, w, dtype=masks.dtype)[None, :].expand(h, w)
+    mass = masks.sum((2, 3))  # (B, K)
+    weights = masks / mass.clamp_min(1e-6)[..., None, None]
+    cx, cy = (weights * xs).sum((2, 3)), (weights * ys).sum((2, 3))
+    sx = ((weights * (xs - cx[..., None, None]) ** 2).sum((2, 3))).clamp_min(0).sqrt()
+    sy = ((weights * (ys - cy[..., None, None]) ** 2).sum((2, 3))).clamp_min(0).sqrt()
+    area = mass / mass.sum(1, keepdim=True).clamp_min(1e-6)
+    return torch.stack([cx, cy, sx, sy, area], dim=-1)
 
 
 def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
@@ -118,7 +144,7 @@ def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
 
 
 class KMeansSlots(SlotEncoder):
-    def __init__(self, backbone: Any, n_slots: int, iters: int) -> None:
+    def __init__(self, backbone: Any, n_slots: int, iters: int, geometry: bool = True) -> None:
         super().__init__(
             "kmeans_slots",
             backbone,
@@ -127,6 +153,7 @@ class KMeansSlots(SlotEncoder):
             backbone.network,
             backbone.weights_sha256,
             {"kmeans_iters": iters},
+            geometry,
         )
         self.iters = iters
 
@@ -141,7 +168,7 @@ class KMeansSlots(SlotEncoder):
 class OracleSlots(SlotEncoder):
     needs_segmentation = True
 
-    def __init__(self, backbone: Any, n_slots: int) -> None:
+    def __init__(self, backbone: Any, n_slots: int, geometry: bool = True) -> None:
         if n_slots < 2:
             raise ValueError(f"oracle slots need at least 2 slots (robot, table), got {n_slots}")
         self.ids = [2, 1, *range(3, n_slots + 1)]  # robot, table, then objects and distractors
@@ -153,6 +180,7 @@ class OracleSlots(SlotEncoder):
             backbone.network,
             backbone.weights_sha256,
             {"slot_entities": ["robot", "table", "entity ids 3.."]},
+            geometry,
         )
 
     def _slots(
@@ -185,12 +213,20 @@ class LearnedSlots(SlotEncoder):
         video: bool,
         masks: str,
         describe: dict[str, Any],
+        geometry: bool = True,
     ) -> None:
         if masks not in ("decoder", "grouping"):
             raise ValueError(f"masks must be 'decoder' or 'grouping', got {masks!r}")
         slot_dim = model.initializer.dim
         super().__init__(
-            name, backbone, model.n_slots, slot_dim, model, sha, {**describe, "masks": masks}
+            name,
+            backbone,
+            model.n_slots,
+            slot_dim,
+            model,
+            sha,
+            {**describe, "masks": masks},
+            geometry,
         )
         self.model, self.video, self.masks = model, video, masks
         self.stateful = video
@@ -220,6 +256,13 @@ class LearnedSlots(SlotEncoder):
         return out["slots"], masks
 
 
+def _geometry(options: EncoderOptions) -> bool:
+    value = options.extra.get("geometry", True)
+    if not isinstance(value, bool):
+        raise ValueError(f"extra.geometry must be true or false, got {value!r}")
+    return value
+
+
 def _backbone(name: str, stride: int, size: int, options: EncoderOptions) -> Any:
     from pipeline.slots.data import build_backbone
 
@@ -240,13 +283,16 @@ def kmeans_slots(options: EncoderOptions) -> KMeansSlots:
         _lite0(options),
         int(options.extra.get("slots", DEFAULT_SLOTS)),
         int(options.extra.get("iters", 10)),
+        _geometry(options),
     )
 
 
 @ENCODERS.register("oracle_slots")
 def oracle_slots(options: EncoderOptions) -> OracleSlots:
     """Slots: Lite0 features pooled in ground-truth masks (robot, table, objects; needs segmentation)."""
-    return OracleSlots(_lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)))
+    return OracleSlots(
+        _lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)), _geometry(options)
+    )
 
 
 def _checkpoint_folder(options: EncoderOptions) -> Path:
@@ -277,7 +323,14 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         )
         model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
         return LearnedSlots(
-            name, backbone, model, "random-init", video, masks, {"checkpoint": None}
+            name,
+            backbone,
+            model,
+            "random-init",
+            video,
+            masks,
+            {"checkpoint": None},
+            _geometry(options),
         )
     folder = _checkpoint_folder(options)
     model, cfg, meta = load_checkpoint(folder)
@@ -303,6 +356,7 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         video,
         masks,
         {"checkpoint": str(folder)},
+        _geometry(options),
     )
 
 
@@ -332,7 +386,14 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         cfg = PAPER if video else PAPER.__class__(**{**PAPER.__dict__, "model": "dinosaur"})
         model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
         return LearnedSlots(
-            name, backbone, model, "random-init", video, options.extra.get("masks", "decoder"), {}
+            name,
+            backbone,
+            model,
+            "random-init",
+            video,
+            options.extra.get("masks", "decoder"),
+            {},
+            _geometry(options),
         )
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
@@ -361,6 +422,7 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         video,
         options.extra.get("masks", "decoder"),
         {"checkpoint": str(path), "released": True},
+        _geometry(options),
     )
 
 
