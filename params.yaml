@@ -50,6 +50,8 @@ pretrain:
     batch_size: 32
     lr: 0.0004
     warmup_steps: 100
+    crop_views: 4             # random crops per episode move the scene: slots bind less by position
+    crop_min_scale: 0.5
     log_every: 50
   videosaur:
     model: videosaur
@@ -62,6 +64,8 @@ pretrain:
     warmup_steps: 100
     clip_len: 3
     frame_step: 2
+    crop_views: 4
+    crop_min_scale: 0.5
     log_every: 50
 
 train:

@@ -46,3 +46,4 @@ pretrain:
     warmup_steps: 1
     eval_frames: 8
     log_every: 2
+    crop_views: 1
