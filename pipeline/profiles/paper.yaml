@@ -31,8 +31,65 @@ encode:
   batch_size: 64
   threads: 0
 sweep:
-  encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv]
+  encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
+             dinosaur_star, videosaur_star]
   seeds: [0, 1, 2]
+# DINOSAUR* and VIDEOSAUR*: slot attention over frozen DINOv2 ViT-B/14, retrained on robot video
+# with the paper's settings (its table of pre-training configurations). Without `sources` they
+# train on the rendered demonstrations; the paper's robot mixture is LeRobot-format datasets:
+#   sources:
+#     - {path: data/robot_video/bridge_v2, format: lerobot, weight: 1.0}
+#     - {path: data/robot_video/fractal, format: lerobot, weight: 1.0}
+#     - {path: data/robot_video/droid, format: lerobot, weight: 1.0}
+# The released DINOSAUR (COCO) and VIDEOSAUR (YT-VIS) load as encoders `dinosaur_dinov2` and
+# `videosaur_dinov2` with `extra: {checkpoint: <the .ckpt>}`.
+pretrain:
+  dinosaur_star:
+    model: dinosaur
+    backbone: dinov2_vitb14
+    feature_stride: 14
+    image_size: 224
+    n_slots: 10
+    slot_dim: 128
+    iters: 3
+    init: random
+    straight_through: false
+    decoder_hidden: 768
+    decoder_layers: 3
+    batch_size: 128
+    lr: 0.0001
+    weight_decay: 0.0
+    warmup_steps: 2500
+    steps: 100000
+    schedule_steps: 100000
+    bf16: false
+    threads: 0
+    log_every: 500
+  videosaur_star:
+    model: videosaur
+    backbone: dinov2_vitb14
+    feature_stride: 14
+    image_size: 224
+    n_slots: 10
+    slot_dim: 128
+    iters: 3
+    init: random
+    straight_through: false
+    decoder_hidden: 512
+    decoder_layers: 3
+    predictor_layers: 1
+    predictor_hidden: 512
+    predictor_heads: 4
+    allocator_layers: 2
+    batch_size: 128
+    lr: 0.0001
+    weight_decay: 0.0
+    warmup_steps: 2500
+    steps: 100000
+    schedule_steps: 100000
+    bf16: false
+    threads: 0
+    log_every: 500
 train:
   suite: metaworld
   history: 4
