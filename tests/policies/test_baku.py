@@ -182,10 +182,14 @@ def test_token_standardisation_is_fitted_and_saved(tmp_path):
     torch.testing.assert_close(
         model.token_std, torch.from_numpy(np.maximum(expected.std(0), 1e-2)).float()
     )
-    # a shift by the fitted mean does not change what the trunk sees
+    # tokens scaled and shifted by the fitted statistics reach the trunk as the raw ones reach
+    # the same weights without statistics
     x = inputs(cfg)
     shifted = (x[0] * model.token_std + model.token_mean, *x[1:])
-    torch.testing.assert_close(model(*shifted), BakuPolicy.forward(model, *shifted))
+    plain = BakuPolicy(cfg).eval()
+    weights = {k: v for k, v in model.state_dict().items() if not k.startswith("token_")}
+    plain.load_state_dict(weights, strict=False)
+    torch.testing.assert_close(model(*shifted), plain(*x), rtol=1e-4, atol=1e-4)
     bundle = PolicyBundle(model, Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
                           Normalizer(np.zeros(3, np.float32), np.ones(3, np.float32)), ["a"],
                           np.zeros((1, 8), np.float32), {}, {})  # fmt: skip
