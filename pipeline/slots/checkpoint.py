@@ -33,6 +33,7 @@ def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur 
         straight_through=cfg.straight_through,
         proj_dim=cfg.feature_dim,
         decoder_hidden=cfg.decoder_hidden,
+        patch_norm=cfg.target_norm in ("patch", "channel_patch"),
     )
     if cfg.model == "dinosaur":
         return Dinosaur(**common, decoder_layers=cfg.decoder_layers)
@@ -44,6 +45,8 @@ def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur 
         predictor_heads=cfg.predictor_heads,
         sim_temperature=cfg.sim_temperature,
         featrec_weight=cfg.featrec_weight,
+        decoder=cfg.decoder if cfg.decoder != "auto" else "slotmixer",
+        decoder_layers=cfg.decoder_layers,
     )
 
 

@@ -53,8 +53,10 @@ class PretrainConfig:
     """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
     eval_frames: int = 96
     """Held-out frames (with segmentation) scored for FG-ARI and mBO."""
-    target_norm: Literal["none", "channel"] = "channel"
-    """Standardise each feature channel with the cache's mean and std before grouping/reconstruction."""
+    target_norm: Literal["none", "channel", "patch", "channel_patch"] = "channel"
+    """Feature normalisation before grouping and reconstruction: `channel` standardises each channel
+    with the cache's mean and std; `patch` scales each patch vector to norm sqrt(D) (a cosine loss,
+    as k-means slots compare patches); `channel_patch` does both, in that order."""
     n_slots: int = 8
     """K (paper: 10)."""
     slot_dim: int = 128
@@ -67,6 +69,9 @@ class PretrainConfig:
     """BO-QSA: detach before the last iteration and add init - init.detach()."""
     feature_dim: int = 128
     """Width the input MLP projects backbone features to before grouping."""
+    decoder: Literal["auto", "mlp", "slotmixer"] = "auto"
+    """`auto`: each model's own (DINOSAUR the MLP decoder, VIDEOSAUR SlotMixer); VIDEOSAUR may use
+    the MLP decoder, as its MOVi configurations do."""
     decoder_hidden: int = 128
     """MLP decoder hidden width (paper: 768, 3 layers) / SlotMixer width (paper: 512)."""
     decoder_layers: int = 2
@@ -179,6 +184,8 @@ class PretrainConfig:
                 f"backbone {self.backbone} has feature_stride in {list(strides)}, "
                 f"got {self.feature_stride}"
             )
+        if self.model == "dinosaur" and self.decoder == "slotmixer":
+            raise ValueError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
         if self.model == "videosaur" and self.clip_len < 2:
             raise ValueError(
                 f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"

@@ -37,6 +37,15 @@ class MLPDecoder(nn.Module):
         return {"reconstruction": recon, "masks": masks}
 
 
+def normalize_features(
+    features: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, patch_norm: bool
+) -> torch.Tensor:
+    """(.., D) raw -> (x - mean) / std, then, with `patch_norm`, each vector scaled to norm sqrt(D)
+    (the reconstruction becomes a cosine loss: patches weigh the same whatever their magnitude)."""
+    x = (features - mean) / std
+    return nn.functional.normalize(x, dim=-1) * x.shape[-1] ** 0.5 if patch_norm else x
+
+
 class InputMLP(nn.Module):
     """VIDEOSAUR's feature `output_transform`: LayerNorm, Linear, ReLU, Linear: (.., D) -> (.., F)."""
 
@@ -58,6 +67,7 @@ class Dinosaur(nn.Module):
         proj_dim: width the input MLP maps features to before grouping.
         decoder_hidden, decoder_layers: the MLP decoder.
         proj_hidden, mlp_hidden: hidden widths of the input MLP and of the slot MLP (defaults when None).
+        patch_norm: after the channel statistics, scale every patch's feature vector to norm sqrt(D).
     """
 
     def __init__(
@@ -74,6 +84,7 @@ class Dinosaur(nn.Module):
         decoder_layers: int = 3,
         proj_hidden: int | None = None,
         mlp_hidden: int | None = None,
+        patch_norm: bool = False,
     ) -> None:
         super().__init__()
         self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
@@ -89,10 +100,11 @@ class Dinosaur(nn.Module):
         self.decoder = MLPDecoder(slot_dim, feat_dim, (decoder_hidden,) * decoder_layers, n_patches)
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
+        self.patch_norm = patch_norm
 
     def normalize(self, features: torch.Tensor) -> torch.Tensor:
         """Raw backbone features -> the standardised ones the model groups and reconstructs."""
-        return (features - self.feature_mean) / self.feature_std
+        return normalize_features(features, self.feature_mean, self.feature_std, self.patch_norm)
 
     def group(
         self,

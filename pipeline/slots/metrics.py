@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-ENTITY_GROUPS = {"table": (1,), "robot": (2,)}  # every other non-ignored id is an object
+TABLE_ID, ROBOT_ID = 1, 2  # entity ids of the stored segmentation (0 background, 3.. objects)
+ENTITY_GROUPS = {"table": (TABLE_ID,), "robot": (ROBOT_ID,)}  # every other id is an object
 
 
 def _pairs(x: np.ndarray) -> float:
@@ -79,6 +80,17 @@ def segmentation_scores(
         grouped[group].append(iou)
     scores.update({f"bo_{g}": float(np.mean(v)) if v else float("nan") for g, v in grouped.items()})
     return {k: round(v, 4) for k, v in scores.items()}
+
+
+def entity_scores(labels: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """The standard scores (background ignored) plus FG-ARI and mBO with the table counted as
+    background too (`*_no_table`: how well the robot and the objects are grouped)."""
+    no_table = segmentation_scores(labels, truth, ignore=(0, TABLE_ID))
+    return {
+        **segmentation_scores(labels, truth),
+        "fg_ari_no_table": no_table["fg_ari"],
+        "mbo_no_table": no_table["mbo"],
+    }
 
 
 def hard_labels(masks: torch.Tensor) -> np.ndarray:

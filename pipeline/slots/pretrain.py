@@ -3,7 +3,8 @@
 Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `checkpoint.py`),
 `loss.csv` / `loss.json` (the curve, for `dvc plots`), `masks.png` (gallery), and the returned
 metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and grouping masks,
-next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots.
+next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots; each also
+scored with the table as background (`*_no_table`).
 Shape legend: F eval frames, L clip length, N patches, D dim, K slots, S input size.
 """
 
@@ -31,7 +32,7 @@ from pipeline.slots.data import (
     split_episodes,
     upsample_masks,
 )
-from pipeline.slots.metrics import hard_labels, random_masks, segmentation_scores
+from pipeline.slots.metrics import entity_scores, hard_labels, random_masks
 from pipeline.slots.train import train
 
 GALLERY_ROWS = 6
@@ -112,7 +113,7 @@ def evaluate(
         "oracle": entity_fractions(truth, oracle_ids, grid).flatten(2),
     }
     labels = {name: hard_labels(upsample_masks(m, grid, size)) for name, m in masks.items()}
-    scores = {name: segmentation_scores(lab, truth.numpy()) for name, lab in labels.items()}
+    scores = {name: entity_scores(lab, truth.numpy()) for name, lab in labels.items()}
     scores["eval_frames"] = len(rows)
     if gallery is not None:
         shown = np.linspace(0, len(rows) - 1, min(GALLERY_ROWS, len(rows))).round().astype(int)
@@ -171,7 +172,7 @@ def pretrain(
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1])
-    if cfg.target_norm == "channel":
+    if cfg.target_norm in ("channel", "channel_patch"):
         train_rows = np.concatenate(
             [
                 off + s.starts[e] + np.arange(s.lengths[e])

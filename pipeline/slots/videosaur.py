@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from pipeline.slots.dinosaur import InputMLP
+from pipeline.slots.dinosaur import InputMLP, MLPDecoder, normalize_features
 from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
 
 
@@ -160,6 +160,7 @@ class Videosaur(nn.Module):
 
     The decoder's output per position is [D reconstructed features | N affinity logits to t+1].
     Args mirror `Dinosaur`, plus the predictor and allocator shapes and the loss settings;
+    `decoder` is 'slotmixer' (the default) or 'mlp' (DINOSAUR's, per-slot alpha masks);
     `logit_scale`, `renderer_dims` and `out_dim` let a released checkpoint's layout be rebuilt.
     """
 
@@ -185,6 +186,9 @@ class Videosaur(nn.Module):
         mlp_hidden: int | None = None,
         renderer_dims: tuple[int, ...] | None = None,
         out_dim: int | None = None,
+        patch_norm: bool = False,
+        decoder: str = "slotmixer",
+        decoder_layers: int = 2,
     ) -> None:
         super().__init__()
         self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
@@ -201,23 +205,30 @@ class Videosaur(nn.Module):
         self.predictor = Transformer(
             slot_dim, predictor_layers, predictor_heads, predictor_hidden, logit_scale=logit_scale
         )
-        self.decoder = SlotMixerDecoder(
-            slot_dim,
-            out_dim or feat_dim + n_patches,
-            slot_dim,
-            n_patches,
-            allocator_layers,
-            predictor_heads,
-            decoder_hidden,
-            logit_scale,
-            renderer_dims,
-        )
+        out_dim = out_dim or feat_dim + n_patches
+        if decoder == "mlp":
+            self.decoder = MLPDecoder(slot_dim, out_dim, (decoder_hidden,) * decoder_layers, n_patches)
+        elif decoder == "slotmixer":
+            self.decoder = SlotMixerDecoder(
+                slot_dim,
+                out_dim,
+                slot_dim,
+                n_patches,
+                allocator_layers,
+                predictor_heads,
+                decoder_hidden,
+                logit_scale,
+                renderer_dims,
+            )
+        else:
+            raise ValueError(f"unknown VIDEOSAUR decoder {decoder!r}; known: mlp, slotmixer")
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
+        self.patch_norm = patch_norm
 
     def normalize(self, features: torch.Tensor) -> torch.Tensor:
         """Raw backbone features -> the standardised ones the model groups and reconstructs."""
-        return (features - self.feature_mean) / self.feature_std
+        return normalize_features(features, self.feature_mean, self.feature_std, self.patch_norm)
 
     def step(
         self,

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.slots.metrics import adjusted_rand_index, fg_ari, mbo, segmentation_scores
+from pipeline.slots.metrics import (
+    adjusted_rand_index,
+    entity_scores,
+    fg_ari,
+    mbo,
+    segmentation_scores,
+)
 
 TRUE = np.array([[[0, 0, 1, 1], [0, 0, 1, 1], [2, 2, 3, 3], [2, 2, 3, 3]]])
 
@@ -40,3 +46,14 @@ def test_ari_matches_the_pair_counting_formula():
 def test_groups_are_reported():
     scores = segmentation_scores(TRUE, TRUE)
     assert scores["bo_table"] == scores["bo_robot"] == scores["bo_objects"] == 1.0
+
+
+def test_no_table_scores_ignore_how_the_table_is_split():
+    # table (1) on the left half, robot (2) and an object (3) on the right; the prediction splits
+    # the table in two but groups the robot and the object exactly
+    true = np.array([[[1, 1, 2, 2], [1, 1, 3, 3]]])
+    pred = np.array([[[0, 1, 2, 2], [0, 1, 3, 3]]])
+    scores = entity_scores(pred, true)
+    assert scores["fg_ari_no_table"] == pytest.approx(1.0)
+    assert scores["mbo_no_table"] == pytest.approx(1.0)
+    assert scores["fg_ari"] < 1.0 and scores["mbo"] < 1.0

@@ -14,9 +14,14 @@ from pipeline.slots.videosaur import Videosaur, similarity_target
 B, N, D, K, S = 3, 16, 12, 4, 32
 
 
+MODELS = ["dinosaur", "videosaur", "videosaur-mlp"]  # <model>[-<decoder>]
+
+
 def small(model: str, **kw) -> PretrainConfig:
+    name, _, decoder = model.partition("-")
     return PretrainConfig(
-        model=model,
+        model=name,
+        decoder=decoder or "auto",
         n_slots=K,
         slot_dim=S,
         feature_dim=16,
@@ -52,7 +57,7 @@ def test_slot_attention_is_equivariant_to_permuting_initial_slots(features):
     torch.testing.assert_close(out_perm["masks"], out["masks"][:, perm], atol=1e-5, rtol=1e-5)
 
 
-@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+@pytest.mark.parametrize("model", MODELS)
 def test_model_outputs(model):
     net = build_model(small(model), D, N)
     if model == "dinosaur":
@@ -67,7 +72,7 @@ def test_model_outputs(model):
     torch.testing.assert_close(masks.sum(-2), torch.ones(masks.shape[:-2] + (N,)))
 
 
-@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+@pytest.mark.parametrize("model", MODELS)
 def test_a_few_steps_on_a_fixed_batch_lower_the_loss(model):
     torch.manual_seed(0)
     net = build_model(small(model), D, N)
@@ -90,7 +95,7 @@ def test_a_few_steps_on_a_fixed_batch_lower_the_loss(model):
     assert {"loss", "mse", "mask_max"} <= set(logs)
 
 
-@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+@pytest.mark.parametrize("model", MODELS)
 def test_checkpoint_round_trip_is_bit_exact(tmp_path, model):
     torch.manual_seed(0)
     cfg = small(model, init="random")
@@ -104,14 +109,31 @@ def test_checkpoint_round_trip_is_bit_exact(tmp_path, model):
     x = torch.randn(2, 3, N, D)
     g = lambda: torch.Generator().manual_seed(1)  # noqa: E731
     with torch.no_grad():
-        a = net(x if model == "videosaur" else x[:, 0], generator=g())
-        b = again(x if model == "videosaur" else x[:, 0], generator=g())
+        a = net(x if model != "dinosaur" else x[:, 0], generator=g())
+        b = again(x if model != "dinosaur" else x[:, 0], generator=g())
     assert torch.equal(a["slots"], b["slots"])
 
 
-def test_videosaur_frame_by_frame_equals_the_whole_clip():
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+@pytest.mark.parametrize("norm", ["patch", "channel_patch"])
+def test_patch_norm_gives_every_patch_the_same_norm_and_survives_a_checkpoint(tmp_path, model, norm):
+    cfg = small(model, target_norm=norm)
+    net = build_model(cfg, D, N)
+    net.feature_std.fill_(2.0)
+    x = torch.randn(2, N, D) * torch.linspace(0.1, 10, N)[None, :, None]
+    norms = net.normalize(x).norm(dim=-1)
+    assert torch.allclose(norms, torch.full_like(norms, D**0.5), atol=1e-4)
+    save_checkpoint(net, cfg, {"name": "test"}, tmp_path)
+    again, _, _ = load_checkpoint(tmp_path)
+    assert torch.equal(again.normalize(x), net.normalize(x))
+    plain = build_model(small(model), D, N)
+    assert not torch.allclose(plain.normalize(x).norm(dim=-1), norms)
+
+
+@pytest.mark.parametrize("model", ["videosaur", "videosaur-mlp"])
+def test_videosaur_frame_by_frame_equals_the_whole_clip(model):
     torch.manual_seed(0)
-    net: Videosaur = build_model(small("videosaur"), D, N).eval()
+    net: Videosaur = build_model(small(model), D, N).eval()
     clip = torch.randn(2, 5, N, D)
     with torch.no_grad():
         whole = net(clip)
@@ -143,6 +165,7 @@ def test_straight_through_reaches_learned_queries(features):
         ({"warmup_steps": 5000, "steps": 100}, "warmup_steps"),
         ({"backbone": "efficientnet_lite0", "feature_stride": 14}, "feature_stride"),
         ({"model": "videosaur", "clip_len": 1}, "clip_len"),
+        ({"model": "dinosaur", "decoder": "slotmixer"}, "slotmixer"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):
