@@ -13,6 +13,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -204,6 +206,18 @@ def upsample_masks(masks: torch.Tensor, grid: tuple[int, int], size: int) -> tor
     )
 
 
+@contextmanager
+def written_atomically(npy: Path, shape: tuple[int, ...]) -> Iterator[np.ndarray]:
+    """A float16 array memory-mapped at `<npy>.part`, renamed to `npy` only when the block ends
+    without an error: an interrupted build leaves no half-written cache behind."""
+    part = Path(str(npy) + ".part")
+    out = np.lib.format.open_memmap(str(part), "w+", np.float16, shape)
+    yield out
+    out.flush()
+    del out
+    part.rename(npy)
+
+
 class FeatureCache:
     """Backbone features of every frame of a list of sources, float16 (T, N, D), built once,
     and optionally of `CropViews` of every episode, float16 (V, T, N, D) in `views`.
@@ -264,26 +278,19 @@ class FeatureCache:
 
         folder.mkdir(parents=True, exist_ok=True)
         total = sum(int(s.lengths.sum()) for s in sources)
-        out = np.lib.format.open_memmap(
-            str(npy) + ".part",
-            "w+",
-            np.float16,
-            (total, backbone.grid[0] * backbone.grid[1], backbone.dim),
-        )
         offsets, at = [], 0
         bar = tqdm(total=total, unit="frame", desc=f"cache {backbone.name}", disable=not progress)
-        for source in sources:
-            offsets.append(at)
-            n = int(source.lengths.sum())
-            for start in range(0, n, batch):
-                part = slice(start, min(start + batch, n))
-                out[at + part.start : at + part.stop] = backbone(source.frames(part)).numpy()
-                bar.update(part.stop - part.start)
-            at += n
+        shape = (total, backbone.grid[0] * backbone.grid[1], backbone.dim)
+        with written_atomically(npy, shape) as out:
+            for source in sources:
+                offsets.append(at)
+                n = int(source.lengths.sum())
+                for start in range(0, n, batch):
+                    part = slice(start, min(start + batch, n))
+                    out[at + part.start : at + part.stop] = backbone(source.frames(part)).numpy()
+                    bar.update(part.stop - part.start)
+                at += n
         bar.close()
-        out.flush()
-        del out
-        Path(str(npy) + ".part").rename(npy)
         meta = {
             "offsets": offsets,
             "sources": [s.fingerprint for s in sources],
@@ -311,26 +318,24 @@ class FeatureCache:
             return np.load(npy, mmap_mode="r")
         total = sum(int(s.lengths.sum()) for s in sources)
         n_patches = backbone.grid[0] * backbone.grid[1]
-        out = np.lib.format.open_memmap(
-            str(npy) + ".part", "w+", np.float16, (crops.count, total, n_patches, backbone.dim)
-        )
         bar = tqdm(total=total * crops.count, unit="frame", desc="cache crop views",
                    disable=not progress)  # fmt: skip
         at = 0
-        for index, source in enumerate(sources):
-            for episode, (first, length) in enumerate(zip(source.starts, source.lengths, strict=True)):
-                for start in range(first, first + length, batch):
-                    part = slice(int(start), int(min(start + batch, first + length)))
-                    frames = source.frames(part)
-                    for view in range(crops.count):
-                        box = crops.box(index, episode, view, *frames.shape[1:3])
-                        out[view, at + part.start : at + part.stop] = backbone(crop(frames, box)).numpy()
-                    bar.update((part.stop - part.start) * crops.count)
-            at += int(source.lengths.sum())
+        with written_atomically(npy, (crops.count, total, n_patches, backbone.dim)) as out:
+            for index, source in enumerate(sources):
+                for episode, (first, length) in enumerate(
+                    zip(source.starts, source.lengths, strict=True)
+                ):
+                    for start in range(first, first + length, batch):
+                        part = slice(int(start), int(min(start + batch, first + length)))
+                        frames = source.frames(part)
+                        for view in range(crops.count):
+                            box = crops.box(index, episode, view, *frames.shape[1:3])
+                            rows = slice(at + part.start, at + part.stop)
+                            out[view, rows] = backbone(crop(frames, box)).numpy()
+                        bar.update((part.stop - part.start) * crops.count)
+                at += int(source.lengths.sum())
         bar.close()
-        out.flush()
-        del out
-        Path(str(npy) + ".part").rename(npy)
         return np.load(npy, mmap_mode="r")
 
     def channel_stats(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:

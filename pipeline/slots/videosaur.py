@@ -207,7 +207,9 @@ class Videosaur(nn.Module):
         )
         out_dim = out_dim or feat_dim + n_patches
         if decoder == "mlp":
-            self.decoder = MLPDecoder(slot_dim, out_dim, (decoder_hidden,) * decoder_layers, n_patches)
+            self.decoder = MLPDecoder(
+                slot_dim, out_dim, (decoder_hidden,) * decoder_layers, n_patches
+            )
         elif decoder == "slotmixer":
             self.decoder = SlotMixerDecoder(
                 slot_dim,

@@ -116,7 +116,9 @@ def test_checkpoint_round_trip_is_bit_exact(tmp_path, model):
 
 @pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
 @pytest.mark.parametrize("norm", ["patch", "channel_patch"])
-def test_patch_norm_gives_every_patch_the_same_norm_and_survives_a_checkpoint(tmp_path, model, norm):
+def test_patch_norm_gives_every_patch_the_same_norm_and_survives_a_checkpoint(
+    tmp_path, model, norm
+):
     cfg = small(model, target_norm=norm)
     net = build_model(cfg, D, N)
     net.feature_std.fill_(2.0)
