@@ -11,6 +11,7 @@ from pipeline.slots.data import (
     FeatureCache,
     build_backbone,
     split_episodes,
+    written_atomically,
 )
 
 
@@ -69,6 +70,19 @@ def test_crop_views_are_cached_per_episode_and_sampled(tiny_store, backbone, tmp
     assert 0 < plain.sum() < 64  # some clips come from the frames as they are, the rest from crops
     with pytest.raises(ValueError, match="min_scale"):
         CropViews(1, 0.0)
+
+
+def test_an_interrupted_cache_write_leaves_no_cache(tmp_path):
+    npy = tmp_path / "features.npy"
+    with pytest.raises(KeyboardInterrupt):
+        with written_atomically(npy, (4, 2)) as out:
+            out[:2] = 1.0
+            raise KeyboardInterrupt
+    assert not npy.exists() and (tmp_path / "features.npy.part").exists()
+    with written_atomically(npy, (4, 2)) as out:
+        out[:] = 2.0
+    assert np.load(npy).tolist() == [[2.0, 2.0]] * 4
+    assert not (tmp_path / "features.npy.part").exists()
 
 
 def test_split_holds_out_whole_episodes():
