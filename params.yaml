@@ -45,7 +45,8 @@ pretrain:
     model: dinosaur
     image_size: 160
     n_slots: 8
-    steps: 3200
+    target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
+    steps: 6400               # the masks keep sharpening to about 5,000 steps
     schedule_steps: 100000   # a nearly constant rate: with decay to 0 the masks never split
     batch_size: 32
     lr: 0.0004
@@ -57,7 +58,10 @@ pretrain:
     model: videosaur
     image_size: 160
     n_slots: 8
-    steps: 3000
+    decoder: mlp              # VIDEOSAUR's MLP decoder (its MOVi setting): SlotMixer masks stayed uniform here
+    featrec_weight: 1.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
+    target_norm: channel_patch
+    steps: 6000
     schedule_steps: 100000
     batch_size: 16            # clips of 3 frames: 48 frames a step
     lr: 0.0004

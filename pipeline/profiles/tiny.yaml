@@ -38,6 +38,7 @@ pretrain:
     model: dinosaur
     image_size: 64
     n_slots: 4
+    target_norm: patch
     slot_dim: 32
     feature_dim: 32
     decoder_hidden: 32
