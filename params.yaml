@@ -58,7 +58,7 @@ pretrain:
     model: videosaur
     image_size: 160
     n_slots: 8
-    decoder: mlp              # VIDEOSAUR's MLP decoder (its MOVi setting): SlotMixer masks stayed uniform here
+    decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
     featrec_weight: 1.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
     target_norm: channel_patch
     steps: 6000

@@ -71,7 +71,7 @@ class PretrainConfig:
     """Width the input MLP projects backbone features to before grouping."""
     decoder: Literal["auto", "mlp", "slotmixer"] = "auto"
     """`auto`: each model's own (DINOSAUR the MLP decoder, VIDEOSAUR SlotMixer); VIDEOSAUR may use
-    the MLP decoder, as its MOVi configurations do."""
+    DINOSAUR's MLP decoder with per-slot alpha masks instead."""
     decoder_hidden: int = 128
     """MLP decoder hidden width (paper: 768, 3 layers) / SlotMixer width (paper: 512)."""
     decoder_layers: int = 2
