@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 CROP_STREAM = 0x63726F70  # keeps crop draws apart from every other seeded stream
 
 

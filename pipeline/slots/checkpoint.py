@@ -22,7 +22,7 @@ FORMAT = "manirep.slots/1"
 
 
 def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur | Videosaur:
-    """The slot model `cfg.model` over (N = n_patches, D = feat_dim) features, randomly initialised."""
+    """The slot model `cfg.model` over (N = n_patches, D = feat_dim) features, untrained."""
     common = dict(
         feat_dim=feat_dim,
         n_patches=n_patches,
@@ -33,7 +33,7 @@ def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur 
         straight_through=cfg.straight_through,
         proj_dim=cfg.feature_dim,
         decoder_hidden=cfg.decoder_hidden,
-        patch_norm=cfg.target_norm in ("patch", "channel_patch"),
+        patch_norm=cfg.patch_norm,
     )
     if cfg.model == "dinosaur":
         return Dinosaur(**common, decoder_layers=cfg.decoder_layers)

@@ -67,7 +67,8 @@ def pretrain(
     learned, kmeans = result.get("learned", {}), result.get("kmeans", {})
     typer.echo(
         f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "
-        f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} (k-means {kmeans.get('fg_ari')}), "
+        f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} "
+        f"(k-means {kmeans.get('fg_ari')}), "
         f"mBO {learned.get('mbo')} (k-means {kmeans.get('mbo')})"
     )
     if metrics is not None:

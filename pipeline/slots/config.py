@@ -103,7 +103,7 @@ class PretrainConfig:
     steps: int = 3000
     """Optimiser steps; the rate decays linearly to 0 after warm-up (paper: 100k)."""
     bf16: bool = True
-    """bfloat16 autocast for training steps on the CPU (1.6-2.4x faster here; softmax stays float32)."""
+    """bfloat16 autocast for training steps on the CPU (1.6-2.4x faster; softmax stays float32)."""
     schedule_steps: int = 100_000
     """Length of the linear decay schedule; 0 means `steps`. Larger values train on the first part
     of a longer schedule (the paper's 100k). Measured here: decaying to 0 over 3k steps kept the
@@ -120,7 +120,7 @@ class PretrainConfig:
     """Frames per backbone forward pass when building the feature cache."""
     crop_views: int = 0
     """Extra random-crop views per episode cached for training (0: none): with a fixed camera they
-    move the scene around the image so slots cannot bind to fixed regions (`pipeline/slots/augment.py`)."""
+    move the scene around the image so slots cannot bind to fixed regions (see augment.py)."""
     crop_min_scale: float = 0.6
     """Smallest crop side as a fraction of the frame's shorter side."""
 
@@ -150,7 +150,8 @@ class PretrainConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.schedule_steps and self.schedule_steps < self.steps:
             raise ValueError(
-                f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) or >= steps ({self.steps})"
+                f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) "
+                f"or >= steps ({self.steps})"
             )
         if self.crop_views < 0 or not 0.0 < self.crop_min_scale <= 1.0:
             raise ValueError(
@@ -192,8 +193,19 @@ class PretrainConfig:
             )
         if self.slot_dim % self.predictor_heads:
             raise ValueError(
-                f"slot_dim ({self.slot_dim}) must divide by predictor_heads ({self.predictor_heads})"
+                f"slot_dim ({self.slot_dim}) must divide by "
+                f"predictor_heads ({self.predictor_heads})"
             )
+
+    @property
+    def channel_norm(self) -> bool:
+        """Whether features are standardised per channel (`channel` and `channel_patch`)."""
+        return self.target_norm in ("channel", "channel_patch")
+
+    @property
+    def patch_norm(self) -> bool:
+        """Whether every patch vector is scaled to norm sqrt(D) (`patch` and `channel_patch`)."""
+        return self.target_norm in ("patch", "channel_patch")
 
     @property
     def frames_per_sample(self) -> int:

@@ -179,7 +179,7 @@ def build_backbone(
 
 
 def seg_to_input(seg: np.ndarray, preprocess: Preprocess) -> torch.Tensor:
-    """(B, H, W) ids -> (B, S, S) ids, resized (nearest) and centre-cropped exactly as the frames."""
+    """(B, H, W) ids -> (B, S, S) ids, resized (nearest) and centre-cropped as the frames are."""
     x = torch.from_numpy(np.ascontiguousarray(seg)).long()[:, None].float()
     h, w = x.shape[-2:]
     scale = preprocess.resize / min(h, w)
@@ -254,7 +254,7 @@ class FeatureCache:
         progress: bool = True,
         crops: CropViews | None = None,
     ) -> FeatureCache:
-        """Load the cache for (sources, backbone[, crops]) from `folder`, computing what is missing."""
+        """Load the cache for (sources, backbone[, crops]) in `folder`, computing what's missing."""
         cache = cls._build_frames(sources, backbone, folder, batch, progress)
         if crops is not None and crops.count > 0:
             cache.views = cls._build_views(sources, backbone, folder, batch, progress, crops)

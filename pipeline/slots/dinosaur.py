@@ -15,7 +15,7 @@ from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
 
 
 class MLPDecoder(nn.Module):
-    """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded at each position."""
+    """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded everywhere."""
 
     def __init__(
         self, slot_dim: int, out_dim: int, hidden: tuple[int, ...], n_patches: int
@@ -26,7 +26,7 @@ class MLPDecoder(nn.Module):
         self.pos_emb = nn.Parameter(torch.randn(1, 1, n_patches, slot_dim) * slot_dim**-0.5)
 
     def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
-        # The first Linear of (slot + pos) is Linear(slot) + W pos: never build the (B, K, N, S) sum.
+        # The first Linear of (slot + pos) is Linear(slot) + W pos: no (B, K, N, S) sum is built.
         first, rest = self.mlp.layers[0], self.mlp.layers[1:]
         x = first(slots)[:, :, None, :] + nn.functional.linear(
             self.pos_emb, first.weight
@@ -47,7 +47,7 @@ def normalize_features(
 
 
 class InputMLP(nn.Module):
-    """VIDEOSAUR's feature `output_transform`: LayerNorm, Linear, ReLU, Linear: (.., D) -> (.., F)."""
+    """VIDEOSAUR's feature input transform (LayerNorm, Linear, ReLU, Linear): (.., D) -> (.., F)."""
 
     def __init__(self, inp: int, out: int, hidden: int) -> None:
         super().__init__()
@@ -66,8 +66,8 @@ class Dinosaur(nn.Module):
         n_slots, slot_dim, iters, init, straight_through: the grouper (see `SlotAttention`).
         proj_dim: width the input MLP maps features to before grouping.
         decoder_hidden, decoder_layers: the MLP decoder.
-        proj_hidden, mlp_hidden: hidden widths of the input MLP and of the slot MLP (defaults when None).
-        patch_norm: after the channel statistics, scale every patch's feature vector to norm sqrt(D).
+        proj_hidden, mlp_hidden: hidden widths of the input and slot MLPs (defaults when None).
+        patch_norm: after the channel statistics, scale each patch's feature vector to norm sqrt(D).
     """
 
     def __init__(

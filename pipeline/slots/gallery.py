@@ -43,7 +43,7 @@ def save_mask_gallery(
     soft: np.ndarray,
     out_png: Path,
 ) -> Path:
-    """images (R, S, S, 3) uint8, truth (R, S, S) ids, labels {method: (R, S, S)}, soft (R, K, S, S)."""
+    """images (R, S, S, 3) uint8, truth (R, S, S) ids, labels {name: (R, S, S)}, soft (R,K,S,S)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.slots.augment import CropViews
 from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
-from pipeline.slots.augment import CropViews
 from pipeline.slots.data import (
     ClipSampler,
     FeatureCache,
@@ -52,7 +52,7 @@ def open_sources(cfg: PretrainConfig, demos: Path | None) -> tuple[list[VideoSou
 def eval_rows(
     sources: list[VideoSource], held: list[np.ndarray], cache: FeatureCache, n: int
 ) -> list[tuple[int, int, int]]:
-    """(source, local frame, cache row) of up to `n` held-out frames with segmentation, spread evenly."""
+    """(source, local frame, cache row) of up to `n` segmented held-out frames, evenly spread."""
     rows = []
     for s, (source, episodes) in enumerate(zip(sources, held, strict=False)):
         if getattr(source, "has_seg", False):
@@ -68,7 +68,7 @@ def eval_rows(
 def _learned_masks(
     model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, rows: np.ndarray
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Decoder and grouping masks (F, K, N) of each eval row; VIDEOSAUR sees the clip ending there."""
+    """Decoder and grouping masks (F, K, N) per eval row; VIDEOSAUR sees the clip ending there."""
     if cfg.model == "dinosaur":
         x = torch.from_numpy(np.asarray(cache.features[rows], dtype=np.float32))
         out = model(x, generator=torch.Generator().manual_seed(0))
@@ -172,7 +172,7 @@ def pretrain(
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)
     model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1])
-    if cfg.target_norm in ("channel", "channel_patch"):
+    if cfg.channel_norm:
         train_rows = np.concatenate(
             [
                 off + s.starts[e] + np.arange(s.lengths[e])

@@ -43,7 +43,7 @@ def read_lightning_state(path: str | Path) -> dict[str, torch.Tensor]:
 def map_state(
     state: dict[str, torch.Tensor], video: bool
 ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-    """(their state) -> (our slot-model state, the backbone's timm state); unknown keys are errors."""
+    """(their state) -> (our slot-model state, the backbone's timm state); unknown keys raise."""
     grouper = "corrector" if video else "grouper"
     ours, backbone = {}, {}
     for key, value in state.items():
@@ -56,7 +56,8 @@ def map_state(
                 break
         else:
             raise KeyError(
-                f"unexpected key {key!r} in a released {'VIDEOSAUR' if video else 'DINOSAUR'} checkpoint"
+                f"unexpected key {key!r} in a released "
+                f"{'VIDEOSAUR' if video else 'DINOSAUR'} checkpoint"
             )
         m = re.match(r"(.*\.self_attn\.)qkv\.(weight|bias)$", new)
         if m:

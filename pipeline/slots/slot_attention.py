@@ -134,7 +134,7 @@ class SlotAttention(nn.Module):
     def forward(
         self, init: torch.Tensor, features: torch.Tensor, iters: int | None = None
     ) -> dict[str, torch.Tensor]:
-        """(B, K, S) initial slots, (B, N, D) features -> {"slots": (B, K, S), "masks": (B, K, N)}."""
+        """(B, K, S) initial slots, (B, N, D) features -> {slots: (B, K, S), masks: (B, K, N)}."""
         features = self.norm_features(features)
         keys, values = self.to_k(features), self.to_v(features)
         slots, n = init, iters or self.iters

@@ -144,7 +144,7 @@ class SlotMixerDecoder(nn.Module):
 
 
 def similarity_target(features: torch.Tensor, temperature: float) -> torch.Tensor:
-    """(B, T, N, D) -> (B, T-1, N, N): softmax over patches of t+1 of cos(x_t[i], x_{t+1}[j]) / temp."""
+    """(B, T, N, D) -> (B, T-1, N, N): softmax over j of cos(x_t[i], x_{t+1}[j]) / temperature."""
     x = F.normalize(features, dim=-1)
     dots = torch.einsum("btnd,btmd->btnm", x[:, :-1], x[:, 1:])
     return (dots / temperature).softmax(dim=-1)

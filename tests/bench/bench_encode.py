@@ -25,8 +25,13 @@ from pipeline.encoders.base import EncoderOptions, build_encoder
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
 
-CFG = RenderConfig(tasks=("button-press", "drawer-open"), demos_per_task=3, cameras=("corner2",),
-                   resolution=(128, 128), segmentation=False)  # fmt: skip
+CFG = RenderConfig(
+    tasks=("button-press", "drawer-open"),
+    demos_per_task=3,
+    cameras=("corner2",),
+    resolution=(128, 128),
+    segmentation=False,
+)
 BATCH = 32
 HISTORY, CHUNK = 4, 10
 
@@ -67,8 +72,10 @@ def test_encode_stage_vs_bare_forward(demos, name):
         bare.append(len(frames) / bare_forward(encoder, frames))
         staged.append(len(frames) / stage(encoder, options, demos))
     ratio = statistics.median(staged) / statistics.median(bare)
-    print(f"\n{name}: stage {statistics.median(staged):.1f} frames/s, bare forward "
-          f"{statistics.median(bare):.1f} frames/s, ratio {ratio:.2f} (goal >= 0.85)")  # fmt: skip
+    print(
+        f"\n{name}: stage {statistics.median(staged):.1f} frames/s, bare forward "
+        f"{statistics.median(bare):.1f} frames/s, ratio {ratio:.2f} (goal >= 0.85)"
+    )
     assert ratio >= 0.85
 
 
@@ -83,8 +90,10 @@ def test_bf16_speed_and_error(demos, name):
     a, b = f32.encode(frames[:32]), b16.encode(frames[:32])
     rel = np.linalg.norm(a - b) / np.linalg.norm(a)
     cos = np.sum(a * b, -1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1) + 1e-12)
-    print(f"\n{name}: bf16 speed-up {t32 / t16:.2f}x, relative error {rel:.4f}, "
-          f"min token cosine {cos.min():.4f}")  # fmt: skip
+    print(
+        f"\n{name}: bf16 speed-up {t32 / t16:.2f}x, relative error {rel:.4f}, "
+        f"min token cosine {cos.min():.4f}"
+    )
 
 
 @pytest.mark.bench
@@ -114,9 +123,12 @@ def test_window_reads_vs_ram_and_bytes_per_frame(demos, name):
         ram_s = statistics.median(read(ram) for _ in range(3))
         loaded_s = statistics.median(_timed(lambda: store.load()) for _ in range(3))
     n, d = store.token_shape
-    print(f"\n{name} ({store.kind}, {n}x{d} float16): {on_disk / store.n_frames:.0f} bytes/frame on disk "
-          f"({n * d * 2} raw); random windows from zarr {1 / zarr_s:.2f} vs RAM {1 / ram_s:.2f} "
-          f"batches/s, ratio {ram_s / zarr_s:.3f}; whole store into RAM in {loaded_s * 1e3:.0f} ms")  # fmt: skip
+    print(
+        f"\n{name} ({store.kind}, {n}x{d} float16): "
+        f"{on_disk / store.n_frames:.0f} bytes/frame on disk "
+        f"({n * d * 2} raw); random windows from zarr {1 / zarr_s:.2f} vs RAM {1 / ram_s:.2f} "
+        f"batches/s, ratio {ram_s / zarr_s:.3f}; whole store into RAM in {loaded_s * 1e3:.0f} ms"
+    )
 
 
 def _timed(fn) -> float:

@@ -50,11 +50,25 @@ def bare_loop() -> float:
 
 def actor() -> PolicyActor:
     encoder = build_encoder("efficientnet_lite0", EncoderOptions(image_size=128))
-    cfg = BakuConfig(kind="global", views=1, tokens=1, token_dim=1280, proprio_dim=4, text_dim=384,
-                     action_dim=4, layers=4)  # fmt: skip
-    bundle = PolicyBundle(BakuPolicy(cfg).eval(), Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
-                          Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)), [INSTRUCTION],
-                          np.zeros((1, 384), np.float32), {}, {})  # fmt: skip
+    cfg = BakuConfig(
+        kind="global",
+        views=1,
+        tokens=1,
+        token_dim=1280,
+        proprio_dim=4,
+        text_dim=384,
+        action_dim=4,
+        layers=4,
+    )
+    bundle = PolicyBundle(
+        BakuPolicy(cfg).eval(),
+        Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
+        Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
+        [INSTRUCTION],
+        np.zeros((1, 384), np.float32),
+        {},
+        {},
+    )
     return PolicyActor(PolicyRunner(bundle), encoder, SETTINGS.cameras)
 
 

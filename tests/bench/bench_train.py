@@ -27,8 +27,13 @@ from pipeline.policies.data import BatchSampler, load_policy_data
 from pipeline.policies.normalize import Normalizer
 from pipeline.policies.train import masked_mse
 
-CFG = RenderConfig(tasks=("button-press",), demos_per_task=3, cameras=("corner2",), resolution=(128, 128),
-                   segmentation=False)  # fmt: skip
+CFG = RenderConfig(
+    tasks=("button-press",),
+    demos_per_task=3,
+    cameras=("corner2",),
+    resolution=(128, 128),
+    segmentation=False,
+)
 BATCH, STEPS = 32, 6
 
 
@@ -44,11 +49,25 @@ def sampler_and_model(demos, features, encoder):
     if features is None:  # in-loop: tokens are computed per batch; the sampler only gives indices
         data.tokens = None
     n, d = encoder.token_shape
-    arch = BakuConfig(kind=encoder.kind, views=1, tokens=n, token_dim=d, proprio_dim=4, text_dim=384,
-                      action_dim=4, layers=4)  # fmt: skip
-    sampler = BatchSampler(data, np.arange(len(data.starts)), arch.history, arch.chunk,
-                           Normalizer.fit(data.proprio), Normalizer.fit(data.actions),
-                           np.zeros((1, 384), np.float32))  # fmt: skip
+    arch = BakuConfig(
+        kind=encoder.kind,
+        views=1,
+        tokens=n,
+        token_dim=d,
+        proprio_dim=4,
+        text_dim=384,
+        action_dim=4,
+        layers=4,
+    )
+    sampler = BatchSampler(
+        data,
+        np.arange(len(data.starts)),
+        arch.history,
+        arch.chunk,
+        Normalizer.fit(data.proprio),
+        Normalizer.fit(data.actions),
+        np.zeros((1, 384), np.float32),
+    )
     return sampler, BakuPolicy(arch)
 
 
@@ -78,8 +97,13 @@ def run(sampler, model, frames=None, encoder=None) -> tuple[float, float]:
 
 
 @pytest.mark.bench
-@pytest.mark.parametrize("name,options", [("efficientnet_lite0", EncoderOptions(image_size=128)),
-                                          ("resnet50", EncoderOptions(random_init=True))])  # fmt: skip
+@pytest.mark.parametrize(
+    "name,options",
+    [
+        ("efficientnet_lite0", EncoderOptions(image_size=128)),
+        ("resnet50", EncoderOptions(random_init=True)),
+    ],
+)
 def test_cached_vs_encoder_in_the_loop(stores, name, options):
     torch.set_num_threads(2)
     demos, tmp = stores
@@ -98,7 +122,9 @@ def test_cached_vs_encoder_in_the_loop(stores, name, options):
         s, m = sampler_and_model(demos, None, encoder)
         loop.append(run(s, m, frames, encoder)[0])
     ratio = statistics.median(cached) / statistics.median(loop)
-    print(f"\n{name}: cached {statistics.median(cached):.1f} samples/s, encoder in the loop "
-          f"{statistics.median(loop):.1f} samples/s, ratio {ratio:.1f}x; data wait "
-          f"{100 * statistics.median(waits):.1f}% of a cached step (goal < 10%)")  # fmt: skip
+    print(
+        f"\n{name}: cached {statistics.median(cached):.1f} samples/s, encoder in the loop "
+        f"{statistics.median(loop):.1f} samples/s, ratio {ratio:.1f}x; data wait "
+        f"{100 * statistics.median(waits):.1f}% of a cached step (goal < 10%)"
+    )
     assert ratio > 1 and statistics.median(waits) < 0.10

@@ -38,8 +38,8 @@ def hf_cache_file(root: Path, repo: str, filename: str) -> Path:
     return path
 
 
-def same_outputs(name: str, reference, options=EncoderOptions()) -> None:
-    loaded = build_encoder(name, options)
+def same_outputs(name: str, reference, options: EncoderOptions | None = None) -> None:
+    loaded = build_encoder(name, options or EncoderOptions())
     np.testing.assert_allclose(
         loaded.encode(FRAMES), reference.encode(FRAMES), rtol=1e-5, atol=1e-5
     )

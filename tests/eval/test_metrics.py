@@ -8,9 +8,20 @@ def rows(spec):
     return [{"task": t, "condition": c, "success": s} for t, c, s in spec]
 
 
-TABLE = rows([("a", "id", 1), ("a", "id", 1), ("a", "id", 0), ("a", "id", 1),
-              ("b", "id", 0), ("b", "id", 1),
-              ("a", "lighting", 0), ("a", "lighting", 0), ("b", "lighting", 1), ("b", "lighting", 1)])  # fmt: skip
+TABLE = rows(
+    [
+        ("a", "id", 1),
+        ("a", "id", 1),
+        ("a", "id", 0),
+        ("a", "id", 1),
+        ("b", "id", 0),
+        ("b", "id", 1),
+        ("a", "lighting", 0),
+        ("a", "lighting", 0),
+        ("b", "lighting", 1),
+        ("b", "lighting", 1),
+    ]
+)
 
 
 def test_success_per_task_and_mean_over_tasks():

@@ -18,8 +18,14 @@ from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
 from pipeline.policies.fit import fit_policy
 
-EVAL = EvalConfig(conditions=("id", "lighting"), episodes_per_task=2, horizon=150, workers=0,
-                  videos_per_condition=1, check_frames=3)  # fmt: skip
+EVAL = EvalConfig(
+    conditions=("id", "lighting"),
+    episodes_per_task=2,
+    horizon=150,
+    workers=0,
+    videos_per_condition=1,
+    check_frames=3,
+)
 OPTIONS = EncoderOptions(image_size=64)
 
 
@@ -29,9 +35,17 @@ def test_expert_through_the_loop_succeeds(tiny_store, workers, envs):
     hosts = start_hosts(workers, envs, "distractors-easy", "eval", demo_settings(demos))
     try:
         jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
-        episodes, videos, timings = run_rollouts(hosts, jobs, ExpertActor(), demos.attrs["instructions"],
-                                                 150, "distractors-easy", videos=1,
-                                                 video_camera="corner2", progress=False)  # fmt: skip
+        episodes, videos, timings = run_rollouts(
+            hosts,
+            jobs,
+            ExpertActor(),
+            demos.attrs["instructions"],
+            150,
+            "distractors-easy",
+            videos=1,
+            video_camera="corner2",
+            progress=False,
+        )
     finally:
         for host in hosts:
             host.close()
@@ -61,8 +75,18 @@ def trained(tiny_store, tmp_path_factory):
     root = tmp_path_factory.mktemp("trained")
     encoder = build_encoder("efficientnet_lite0", OPTIONS)
     encode_store(DemoStore(tiny_store), encoder, OPTIONS, root / "f.zarr", progress=False)
-    train = TrainConfig(steps=20, batch_size=16, width=32, layers=1, heads=2, head_hidden=32,
-                        eval_every=10, checkpoint_every=10, history=2, chunk=4)  # fmt: skip
+    train = TrainConfig(
+        steps=20,
+        batch_size=16,
+        width=32,
+        layers=1,
+        heads=2,
+        head_hidden=32,
+        eval_every=10,
+        checkpoint_every=10,
+        history=2,
+        chunk=4,
+    )
     params = Params(encoders={"efficientnet_lite0": OPTIONS}, train=train, evaluate=EVAL)
     fit_policy(
         params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", root / "p", progress=False
@@ -73,8 +97,15 @@ def trained(tiny_store, tmp_path_factory):
 def test_trained_policy_rolls_out_on_two_tasks_and_two_conditions(tiny_store, trained, tmp_path):
     params, root = trained
     params = dataclasses.replace(params, evaluate=dataclasses.replace(EVAL, horizon=40, workers=2))
-    summary = evaluate(params, "efficientnet_lite0", 0, tmp_path / "e", tiny_store, root / "p" / "policy",
-                       progress=False)  # fmt: skip
+    summary = evaluate(
+        params,
+        "efficientnet_lite0",
+        0,
+        tmp_path / "e",
+        tiny_store,
+        root / "p" / "policy",
+        progress=False,
+    )
     assert set(summary["conditions"]) == {"id", "lighting"}
     for entry in summary["conditions"].values():
         assert entry["episodes"] == 4 and 0.0 <= entry["success"] <= 1.0

@@ -35,7 +35,7 @@ def test_store_layout_and_provenance(dense_store, tiny_store):
 
 
 def test_online_frame_by_frame_equals_stored(dense_store, tiny_store):
-    """The rollout loop calls the same encoder one frame at a time; it must see the same features."""
+    """The rollout loop calls the encoder one frame at a time; it must see the same features."""
     demos, features = DemoStore(tiny_store), FeatureStore(dense_store)
     encoder = build_encoder("efficientnet_lite0_dense", OPTIONS)
     window = demos.episode_slice(1)

@@ -17,9 +17,22 @@ KINDS = {"global": (1, 32), "dense": (9, 16), "slots": (5, 24), "blind": (0, 0)}
 
 def small(kind: str, views: int = 2, **kw) -> BakuConfig:
     n, d = KINDS[kind]
-    base = dict(kind=kind, views=views if kind != "blind" else 0, tokens=n, token_dim=d, proprio_dim=4,
-                text_dim=8, action_dim=3, history=3, chunk=4, width=32, layers=2, heads=4,
-                head_hidden=32, dropout=0.0)  # fmt: skip
+    base = dict(
+        kind=kind,
+        views=views if kind != "blind" else 0,
+        tokens=n,
+        token_dim=d,
+        proprio_dim=4,
+        text_dim=8,
+        action_dim=3,
+        history=3,
+        chunk=4,
+        width=32,
+        layers=2,
+        heads=4,
+        head_hidden=32,
+        dropout=0.0,
+    )
     return BakuConfig(**{**base, **kw})
 
 
@@ -85,7 +98,9 @@ def test_save_load_bit_exact(tmp_path, kind):
     bundle = bundle_for(cfg)
     save_checkpoint(tmp_path / "ckpt", bundle)
     loaded = load_checkpoint(tmp_path / "ckpt")
-    for (k, a), (_, b) in zip(bundle.model.state_dict().items(), loaded.model.state_dict().items()):
+    for (k, a), (_, b) in zip(
+        bundle.model.state_dict().items(), loaded.model.state_dict().items(), strict=True
+    ):
         assert torch.equal(a, b), k
     x = inputs(cfg)
     assert torch.equal(bundle.model(*x), loaded.model(*x))
@@ -141,15 +156,20 @@ def test_runner_history_reset_and_aggregation():
     runner = PolicyRunner(bundle_for(cfg))
     runner.reset(2)
     rng = np.random.default_rng(0)
-    obs = [(rng.normal(size=(2, 1, 1, 32)).astype(np.float32), rng.normal(size=(2, 4)).astype(np.float32))
-           for _ in range(5)]  # fmt: skip
+    obs = [
+        (
+            rng.normal(size=(2, 1, 1, 32)).astype(np.float32),
+            rng.normal(size=(2, 4)).astype(np.float32),
+        )
+        for _ in range(5)
+    ]
     tasks = ["open the drawer", "press the button"]
     first = [runner.act(t, p, tasks) for t, p in obs]
     assert first[0].shape == (2, 3)
     runner.reset(2)
     assert runner.steps == 0 and not runner._filled.any()
     again = [runner.act(t, p, tasks) for t, p in obs]
-    for a, b in zip(first, again):
+    for a, b in zip(first, again, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)  # reset forgets everything
     plain = PolicyRunner(bundle_for(cfg), aggregate=False)
     plain.reset(2)
@@ -190,9 +210,15 @@ def test_token_standardisation_is_fitted_and_saved(tmp_path):
     weights = {k: v for k, v in model.state_dict().items() if not k.startswith("token_")}
     plain.load_state_dict(weights, strict=False)
     torch.testing.assert_close(model(*shifted), plain(*x), rtol=1e-4, atol=1e-4)
-    bundle = PolicyBundle(model, Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
-                          Normalizer(np.zeros(3, np.float32), np.ones(3, np.float32)), ["a"],
-                          np.zeros((1, 8), np.float32), {}, {})  # fmt: skip
+    bundle = PolicyBundle(
+        model,
+        Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
+        Normalizer(np.zeros(3, np.float32), np.ones(3, np.float32)),
+        ["a"],
+        np.zeros((1, 8), np.float32),
+        {},
+        {},
+    )
     save_checkpoint(tmp_path / "p", bundle)
     loaded = load_checkpoint(tmp_path / "p").model
     torch.testing.assert_close(loaded.token_mean, model.token_mean, rtol=0, atol=0)

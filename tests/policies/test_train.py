@@ -18,9 +18,19 @@ from pipeline.policies.fit import fit_policy
 from pipeline.policies.text import embed_instructions
 
 OPTIONS = EncoderOptions(image_size=64)
-TRAIN = TrainConfig(steps=30, batch_size=16, width=32, layers=1,
-                    heads=2, head_hidden=32, eval_every=10, checkpoint_every=10, val_fraction=0.25,
-                    history=2, chunk=4)  # fmt: skip
+TRAIN = TrainConfig(
+    steps=30,
+    batch_size=16,
+    width=32,
+    layers=1,
+    heads=2,
+    head_hidden=32,
+    eval_every=10,
+    checkpoint_every=10,
+    val_fraction=0.25,
+    history=2,
+    chunk=4,
+)
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +93,7 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
     monkeypatch.setattr(train_module, "masked_mse", real)
     fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
     a, b = load_checkpoint(whole / "policy").model, load_checkpoint(cut / "policy").model
-    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
         torch.testing.assert_close(x, y, msg=k)
 
 
@@ -112,8 +122,15 @@ def test_wrong_feature_store_is_refused(tiny_store, features, tmp_path):
     with pytest.raises(
         StoreError, match="name='efficientnet_lite0', but 'efficientnet_lite0_dense'"
     ):
-        fit_policy(Params(encoders={"efficientnet_lite0_dense": OPTIONS}, train=TRAIN),
-                   "efficientnet_lite0_dense", 0, tiny_store, features, tmp_path / "w", progress=False)  # fmt: skip
+        fit_policy(
+            Params(encoders={"efficientnet_lite0_dense": OPTIONS}, train=TRAIN),
+            "efficientnet_lite0_dense",
+            0,
+            tiny_store,
+            features,
+            tmp_path / "w",
+            progress=False,
+        )
     with pytest.raises(ValueError, match="neither under `encoders:`"):
         fit_policy(params(), "resnet50", 0, tiny_store, features, tmp_path / "w", progress=False)
 

@@ -1,4 +1,4 @@
-"""The `dvc plots show` template: DVC accepts it and the page it fills loads nothing from the web."""
+"""The `dvc plots show` template: DVC accepts it and the page it fills loads nothing remote."""
 
 from __future__ import annotations
 

@@ -62,7 +62,8 @@ def test_report_files(tmp_path):
     for model in ("dinosaur", "videosaur"):
         (tmp_path / "slots" / model).mkdir(parents=True)
         galleries.append(tmp_path / "slots" / model / "masks.png")
-        galleries[-1].write_bytes((tmp_path / "eval" / "global" / "0" / "summary.json").read_bytes())
+        some_bytes = (tmp_path / "eval" / "global" / "0" / "summary.json").read_bytes()
+        galleries[-1].write_bytes(some_bytes)
     metrics = build_report(root, tmp_path / "report", galleries, "test")
     assert metrics["global"]["ID"] == pytest.approx(0.95)
     html = (tmp_path / "report" / "report.html").read_text()

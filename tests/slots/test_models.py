@@ -132,6 +132,17 @@ def test_patch_norm_gives_every_patch_the_same_norm_and_survives_a_checkpoint(
     assert not torch.allclose(plain.normalize(x).norm(dim=-1), norms)
 
 
+@pytest.mark.parametrize(
+    "norm, channel, patch",
+    [("none", False, False), ("channel", True, False), ("patch", False, True),
+     ("channel_patch", True, True)],
+)  # fmt: skip
+def test_target_norm_names_which_normalisations_run(norm, channel, patch):
+    cfg = small("dinosaur", target_norm=norm)
+    assert (cfg.channel_norm, cfg.patch_norm) == (channel, patch)
+    assert build_model(cfg, D, N).patch_norm is patch
+
+
 @pytest.mark.parametrize("model", ["videosaur", "videosaur-mlp"])
 def test_videosaur_frame_by_frame_equals_the_whole_clip(model):
     torch.manual_seed(0)
