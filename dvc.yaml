@@ -233,6 +233,13 @@ stages:
         - data/metrics/encode/${encode.suite}/${key}.json
 
 plots:
-  - data/models/slots/dinosaur/loss.csv:
+  - slot-pretraining-loss:
       x: step
-      y: loss
+      y:
+        data/models/slots/dinosaur/loss.csv: loss
+        data/models/slots/videosaur/loss.csv: loss
+  - slot-pretraining-fg-ari:
+      x: step
+      y:
+        data/models/slots/dinosaur/scores.csv: fg_ari
+        data/models/slots/videosaur/scores.csv: fg_ari

@@ -54,6 +54,7 @@ pretrain:
     crop_views: 4             # random crops per episode move the scene: slots bind less by position
     crop_min_scale: 0.5
     log_every: 50
+    score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
   videosaur:
     model: videosaur
     image_size: 160
@@ -71,6 +72,7 @@ pretrain:
     crop_views: 4
     crop_min_scale: 0.5
     log_every: 50
+    score_every: 400
 
 train:
   suite: metaworld

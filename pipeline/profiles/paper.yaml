@@ -65,6 +65,7 @@ pretrain:
     bf16: false
     threads: 0
     log_every: 500
+    score_every: 5000
   videosaur_star:
     model: videosaur
     backbone: dinov2_vitb14
@@ -90,6 +91,7 @@ pretrain:
     bf16: false
     threads: 0
     log_every: 500
+    score_every: 5000
 train:
   suite: metaworld
   history: 4

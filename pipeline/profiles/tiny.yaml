@@ -47,4 +47,5 @@ pretrain:
     warmup_steps: 1
     eval_frames: 8
     log_every: 2
+    score_every: 2
     crop_views: 1

@@ -116,6 +116,9 @@ class PretrainConfig:
     """torch CPU threads for training (the machine is shared); 0 uses every core."""
     log_every: int = 25
     """Steps between loss-curve rows."""
+    score_every: int = 0
+    """Steps between held-out FG-ARI / mBO scores of the learned masks in the curve (0: only at the
+    end); a multiple of `log_every`. Scoring does not change the training."""
     cache_batch: int = 32
     """Frames per backbone forward pass when building the feature cache."""
     crop_views: int = 0
@@ -148,6 +151,11 @@ class PretrainConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.score_every < 0 or self.score_every % self.log_every:
+            raise ValueError(
+                f"score_every must be 0 or a multiple of log_every ({self.log_every}), "
+                f"got {self.score_every}"
+            )
         if self.schedule_steps and self.schedule_steps < self.steps:
             raise ValueError(
                 f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) "

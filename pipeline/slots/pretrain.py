@@ -1,7 +1,8 @@
 """The pretrain job: cache backbone features of robot video, fit a slot model, score its masks.
 
 Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `checkpoint.py`),
-`loss.csv` / `loss.json` (the curve, for `dvc plots`), `masks.png` (gallery), and the returned
+`loss.csv` / `loss.json` (the curve, for `dvc plots`), with `score_every` also `scores.csv` /
+`scores.json` (held-out FG-ARI and mBO over training), `masks.png` (gallery), and the returned
 metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and grouping masks,
 next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots; each also
 scored with the table as background (`*_no_table`).
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +135,29 @@ def evaluate(
     return scores
 
 
+def held_out_scorer(
+    cfg: PretrainConfig,
+    cache: FeatureCache,
+    backbone: Any,
+    sources: list[VideoSource],
+    picks: list[tuple[int, int, int]],
+) -> Callable[[torch.nn.Module], dict[str, float]] | None:
+    """model -> {fg_ari, mbo} of its decoder masks on the picked held-out frames (None if none)."""
+    if not picks:
+        return None
+    rows = np.array([p[2] for p in picks])
+    seg = np.concatenate([sources[s].seg(slice(t, t + 1)) for s, t, _ in picks])
+    truth = seg_to_input(seg, backbone.preprocess).numpy()
+    size, grid = backbone.preprocess.crop, backbone.grid
+
+    def score(model: torch.nn.Module) -> dict[str, float]:
+        decoder, _ = _learned_masks(model, cfg, cache, rows)
+        scores = entity_scores(hard_labels(upsample_masks(decoder, grid, size)), truth)
+        return {"fg_ari": scores["fg_ari"], "mbo": scores["mbo"]}
+
+    return score
+
+
 def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
     """(B, H, W, 3) uint8 -> the (B, S, S, 3) uint8 crop the network sees."""
     x = preprocess(frames)
@@ -143,14 +168,26 @@ def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
     return ((x * std + mean).clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).numpy()
 
 
+SCORE_KEYS = ("fg_ari", "mbo")
+
+
 def write_curve(curve: list[dict[str, float]], out: Path) -> None:
-    """`loss.csv` and `loss.json` (a list of rows) for `dvc plots`."""
-    keys = list(dict.fromkeys(k for row in curve for k in row))
-    with open(out / "loss.csv", "w", newline="") as f:
+    """`loss.csv` / `loss.json` (training rows) and, when scored, `scores.csv` / `scores.json`
+    (step, held-out FG-ARI and mBO) for `dvc plots`."""
+    losses = [{k: v for k, v in row.items() if k not in SCORE_KEYS} for row in curve]
+    scores = [{k: row[k] for k in ("step", *SCORE_KEYS)} for row in curve if "fg_ari" in row]
+    _write_rows(losses, out / "loss")
+    if scores:
+        _write_rows(scores, out / "scores")
+
+
+def _write_rows(rows: list[dict[str, float]], stem: Path) -> None:
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    with open(stem.with_suffix(".csv"), "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=keys)
         writer.writeheader()
-        writer.writerows(curve)
-    (out / "loss.json").write_text(json.dumps(curve, indent=1) + "\n")
+        writer.writerows(rows)
+    stem.with_suffix(".json").write_text(json.dumps(rows, indent=1) + "\n")
 
 
 def pretrain(
@@ -186,11 +223,12 @@ def pretrain(
         model.feature_mean, model.feature_std = cache.channel_stats(sub)
     step = cfg.frame_step if cfg.model == "videosaur" else 1
     sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
-    curve, steps_per_second = train(model, sampler.sample, cfg, progress)
+    picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
+    score = held_out_scorer(cfg, cache, backbone, sources, picks) if cfg.score_every else None
+    curve, steps_per_second = train(model, sampler.sample, cfg, progress, score)
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(model, cfg, backbone.describe(), out)
     write_curve(curve, out)
-    picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
     last = curve[-1]
     return {

@@ -30,8 +30,12 @@ def train(
     sample: Callable[[int], torch.Tensor],
     cfg: PretrainConfig,
     progress: bool = True,
+    score: Callable[[nn.Module], dict[str, float]] | None = None,
 ) -> tuple[list[dict[str, float]], float]:
-    """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second)."""
+    """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second).
+
+    With `score` and `cfg.score_every`, every that many steps the row also gets `score(model)`
+    (held-out segmentation scores), run in eval mode on a forked RNG so training is unchanged."""
     torch.manual_seed(cfg.seed)
     opt = torch.optim.AdamW(
         model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay
@@ -61,8 +65,19 @@ def train(
                 lr=opt.param_groups[0]["lr"],
                 seconds=round(time.perf_counter() - started, 2),
             )
+            if score is not None and cfg.score_every and (step + 1) % cfg.score_every == 0:
+                row.update(scored(model, score))
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
             bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
             window = []
     model.eval()
     return curve, cfg.steps / (time.perf_counter() - started)
+
+
+def scored(model: nn.Module, score: Callable[[nn.Module], dict[str, float]]) -> dict[str, float]:
+    """`score(model)` in eval mode without touching the training's RNG state."""
+    model.eval()
+    with torch.random.fork_rng(), torch.inference_mode():
+        result = score(model)
+    model.train()
+    return result

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 import yaml
 from typer.testing import CliRunner
 
@@ -72,3 +73,39 @@ def test_unknown_section_is_a_clear_error(tmp_path):
     params.write_text(yaml.safe_dump({"pretrain": {"a": {}}}))
     result = CliRunner().invoke(app, ["--name", "b", "--params", str(params)])
     assert result.exit_code == 2 and "no pretrain.b section" in result.output
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur"])
+def test_scores_in_the_curve_leave_the_training_unchanged(tiny_store, tmp_path, model):
+    from safetensors.torch import load_file
+
+    from pipeline.slots.config import PretrainConfig
+    from pipeline.slots.pretrain import pretrain
+
+    runs = {}
+    for every in (0, 2):
+        cfg = PretrainConfig(**{**SECTION, "model": model, "score_every": every})
+        out = tmp_path / f"every{every}"
+        metrics = pretrain(cfg, out, tiny_store, tmp_path / "cache", progress=False)
+        runs[every] = (
+            load_file(out / "model.safetensors"),
+            json.loads((out / "loss.json").read_text()),
+            metrics,
+        )
+    (plain, plain_curve, _), (scored, curve, metrics) = runs[0], runs[2]
+    assert plain.keys() == scored.keys()
+    for key in plain:
+        assert torch.equal(plain[key], scored[key]), key
+    assert all("fg_ari" not in row for row in plain_curve + curve)
+    assert not (tmp_path / "every0" / "scores.json").exists()
+    scores = json.loads((tmp_path / "every2" / "scores.json").read_text())
+    assert [row["step"] for row in scores] == [2, 4]
+    assert scores[-1]["mbo"] == pytest.approx(metrics["learned"]["mbo"], abs=1e-4)
+    assert (tmp_path / "every2" / "scores.csv").read_text().splitlines()[0] == "step,fg_ari,mbo"
+
+
+def test_score_every_must_be_a_multiple_of_log_every():
+    from pipeline.slots.config import PretrainConfig
+
+    with pytest.raises(ValueError, match="score_every must be 0 or a multiple of log_every"):
+        PretrainConfig(**{**SECTION, "score_every": 3})
