@@ -60,10 +60,10 @@ pretrain:
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
-    featrec_weight: 3.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
+    featrec_weight: 1.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
     target_norm: channel_patch
     steps: 6000
-    schedule_steps: 6000      # linear decay to 0 over the run: at a constant rate the loss jumped after ~5,200 steps
+    schedule_steps: 100000
     batch_size: 16            # clips of 3 frames: 48 frames a step
     lr: 0.0004
     warmup_steps: 100
