@@ -84,6 +84,15 @@ def _learned_masks(
     return out["decoder_masks"][:, -1], out["masks"][:, -1]
 
 
+def held_out_truth(
+    sources: list[VideoSource], picks: list[tuple[int, int, int]], preprocess: Any
+) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+    """Cache rows (F,), raw segmentation (F, H, W) and ids at network input (F, S, S) of `picks`."""
+    rows = np.array([p[2] for p in picks])
+    seg = np.concatenate([sources[s].seg(slice(t, t + 1)) for s, t, _ in picks])
+    return rows, seg, seg_to_input(seg, preprocess)
+
+
 @torch.inference_mode()
 def evaluate(
     model: torch.nn.Module,
@@ -99,9 +108,7 @@ def evaluate(
 
     if not picks:
         return {"note": "no held-out frames with segmentation: segmentation scores skipped"}
-    rows = np.array([p[2] for p in picks])
-    seg = np.concatenate([sources[s].seg(slice(t, t + 1)) for s, t, _ in picks])
-    truth = seg_to_input(seg, backbone.preprocess)
+    rows, seg, truth = held_out_truth(sources, picks, backbone.preprocess)
     size, grid, k = backbone.preprocess.crop, backbone.grid, cfg.n_slots
     decoder, grouping = _learned_masks(model, cfg, cache, rows)
     feats = torch.from_numpy(np.asarray(cache.features[rows], dtype=np.float32))
@@ -145,9 +152,8 @@ def held_out_scorer(
     """model -> {fg_ari, mbo} of its decoder masks on the picked held-out frames (None if none)."""
     if not picks:
         return None
-    rows = np.array([p[2] for p in picks])
-    seg = np.concatenate([sources[s].seg(slice(t, t + 1)) for s, t, _ in picks])
-    truth = seg_to_input(seg, backbone.preprocess).numpy()
+    rows, _, truth_ids = held_out_truth(sources, picks, backbone.preprocess)
+    truth = truth_ids.numpy()
     size, grid = backbone.preprocess.crop, backbone.grid
 
     def score(model: torch.nn.Module) -> dict[str, float]:
