@@ -88,6 +88,10 @@ class PretrainConfig:
     """Consecutive frames per VIDEOSAUR training clip (DINOSAUR uses single frames)."""
     frame_step: int = 2
     """Steps between the frames of a clip (demos are at the control rate)."""
+    image_steps: int = 0
+    """VIDEOSAUR: the first this many steps train on single frames (batch_size * clip_len of them)
+    with the feature reconstruction loss alone, as DINOSAUR does; clips with both losses after.
+    0: clips from the first step."""
     sim_temperature: float = 0.075
     """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
     featrec_weight: float = 0.1
@@ -198,6 +202,12 @@ class PretrainConfig:
         if self.model == "videosaur" and self.clip_len < 2:
             raise ValueError(
                 f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"
+            )
+        in_range = 0 < self.image_steps < self.steps
+        if self.image_steps and (self.model != "videosaur" or not in_range):
+            raise ValueError(
+                f"image_steps is VIDEOSAUR's image phase and must be below steps ({self.steps}); "
+                f"got {self.image_steps} for model {self.model!r}"
             )
         if self.slot_dim % self.predictor_heads:
             raise ValueError(

@@ -26,6 +26,7 @@ from pipeline.slots.config import PretrainConfig
 from pipeline.slots.data import (
     ClipSampler,
     FeatureCache,
+    ImageThenClips,
     VideoSource,
     build_backbone,
     entity_fractions,
@@ -229,6 +230,9 @@ def pretrain(
         model.feature_mean, model.feature_std = cache.channel_stats(sub)
     step = cfg.frame_step if cfg.model == "videosaur" else 1
     sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
+    if cfg.image_steps:
+        frames = ClipSampler(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
+        sampler = ImageThenClips(frames, sampler, cfg.image_steps)
     picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     score = held_out_scorer(cfg, cache, backbone, sources, picks) if cfg.score_every else None
     curve, steps_per_second = train(model, sampler.sample, cfg, progress, score)

@@ -272,10 +272,15 @@ class Videosaur(nn.Module):
         }
 
     def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
-        """(B, T, N, D) clips -> temporal similarity CE + featrec_weight * feature MSE."""
+        """(B, T, N, D) clips -> temporal similarity CE + featrec_weight * feature MSE
+        (T = 1, single frames: the MSE term alone)."""
         out = self(batch)
         target = similarity_target(out["target"], self.sim_temperature)
-        timesim = temporal_similarity_loss(out["affinity_logits"][:, :-1], target)
+        timesim = (
+            temporal_similarity_loss(out["affinity_logits"][:, :-1], target)
+            if batch.shape[1] > 1
+            else batch.new_zeros(())  # single frames (the image phase): no next frame to match
+        )
         mse = (out["reconstruction"] - out["target"]).pow(2).mean()
         loss = timesim + self.featrec_weight * mse
         peak = float(out["decoder_masks"].detach().max(dim=2).values.mean())

@@ -158,6 +158,16 @@ def test_videosaur_frame_by_frame_equals_the_whole_clip(model):
     torch.testing.assert_close(torch.stack(slots, 1), whole["slots"], atol=0, rtol=0)
 
 
+def test_videosaur_on_single_frames_is_feature_reconstruction_alone():
+    torch.manual_seed(0)
+    net = Videosaur(feat_dim=16, n_patches=9, n_slots=3, decoder="mlp", featrec_weight=2.0)
+    loss, logs = net.loss(torch.randn(4, 1, 9, 16))
+    assert torch.isfinite(loss) and logs["timesim"] == 0.0
+    assert loss.item() == pytest.approx(2.0 * logs["mse"], rel=1e-6)
+    loss.backward()
+    assert net.corrector.to_q.weight.grad.abs().sum() > 0
+
+
 def test_similarity_target_rows_are_distributions():
     target = similarity_target(torch.randn(2, 3, N, D), 0.1)
     assert target.shape == (2, 2, N, N)
@@ -179,6 +189,9 @@ def test_straight_through_reaches_learned_queries(features):
         ({"backbone": "efficientnet_lite0", "feature_stride": 14}, "feature_stride"),
         ({"model": "videosaur", "clip_len": 1}, "clip_len"),
         ({"model": "dinosaur", "decoder": "slotmixer"}, "slotmixer"),
+        ({"model": "dinosaur", "image_steps": 10}, "image_steps is VIDEOSAUR's"),
+        ({"model": "videosaur", "image_steps": 3000, "steps": 3000}, "below steps"),
+        ({"model": "videosaur", "image_steps": -1}, "image_steps"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):

@@ -68,6 +68,16 @@ def test_pretrain_writes_every_output(tiny_store, tmp_path, model):
     assert tokens.shape == (1, *encoder.token_shape) and masks.shape == (1, *encoder.mask_shape)
 
 
+def test_videosaur_image_phase_trains_on_frames_then_clips(tiny_store, tmp_path):
+    from pipeline.slots.config import PretrainConfig
+    from pipeline.slots.pretrain import pretrain
+
+    cfg = PretrainConfig(**{**SECTION, "model": "videosaur", "image_steps": 2})
+    pretrain(cfg, tmp_path / "model", tiny_store, tmp_path / "cache", progress=False)
+    curve = json.loads((tmp_path / "model" / "loss.json").read_text())
+    assert curve[0]["timesim"] == 0.0 and curve[1]["timesim"] > 0.0  # steps 1-2, then 3-4
+
+
 def test_unknown_section_is_a_clear_error(tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"pretrain": {"a": {}}}))
