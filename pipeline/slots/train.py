@@ -60,11 +60,7 @@ def train(
         window.append(logs)
         if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
             row = {k: sum(w[k] for w in window) / len(window) for k in window[0]}
-            row.update(
-                step=step + 1,
-                lr=opt.param_groups[0]["lr"],
-                seconds=round(time.perf_counter() - started, 2),
-            )
+            row.update(step=step + 1, lr=opt.param_groups[0]["lr"])  # no clock: outputs repeat
             if score is not None and cfg.score_every and (step + 1) % cfg.score_every == 0:
                 row.update(scored(model, score))
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})

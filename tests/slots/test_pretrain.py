@@ -107,6 +107,7 @@ def test_scores_in_the_curve_leave_the_training_unchanged(tiny_store, tmp_path, 
     for key in plain:
         assert torch.equal(plain[key], scored[key]), key
     assert all("fg_ari" not in row for row in plain_curve + curve)
+    assert plain_curve == curve  # no wall clock in the curve: a re-run repeats the outputs
     assert not (tmp_path / "every0" / "scores.json").exists()
     scores = json.loads((tmp_path / "every2" / "scores.json").read_text())
     assert [row["step"] for row in scores] == [2, 4]
