@@ -89,9 +89,12 @@ class PretrainConfig:
     frame_step: int = 2
     """Steps between the frames of a clip (demos are at the control rate)."""
     image_steps: int = 0
-    """VIDEOSAUR: the first this many steps train on single frames (batch_size * clip_len of them)
-    with the feature reconstruction loss alone, as DINOSAUR does; clips with both losses after.
-    0: clips from the first step."""
+    """VIDEOSAUR: the first this many of `steps` train on single frames (batch_size * clip_len of
+    them) with the feature reconstruction loss alone, as DINOSAUR does; the rest train on clips
+    with both losses, with a fresh optimiser at `clip_lr`. 0: clips from the first step."""
+    clip_lr: float = 0.0
+    """Peak AdamW rate of the clip phase after an image phase (warm-up and schedule restart);
+    0: `lr`."""
     sim_temperature: float = 0.075
     """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
     featrec_weight: float = 0.1
@@ -203,11 +206,17 @@ class PretrainConfig:
             raise ValueError(
                 f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"
             )
-        in_range = 0 < self.image_steps < self.steps
+        in_range = self.warmup_steps < self.image_steps < self.steps - self.warmup_steps
         if self.image_steps and (self.model != "videosaur" or not in_range):
             raise ValueError(
-                f"image_steps is VIDEOSAUR's image phase and must be below steps ({self.steps}); "
-                f"got {self.image_steps} for model {self.model!r}"
+                f"image_steps is VIDEOSAUR's image phase; each phase must outlast warmup_steps "
+                f"({self.warmup_steps}) within steps ({self.steps}): got {self.image_steps} "
+                f"for model {self.model!r}"
+            )
+        if self.clip_lr < 0 or (self.clip_lr and not self.image_steps):
+            raise ValueError(
+                f"clip_lr is the clip phase's rate after an image phase: >= 0 and only with "
+                f"image_steps, got {self.clip_lr} with image_steps {self.image_steps}"
             )
         if self.slot_dim % self.predictor_heads:
             raise ValueError(

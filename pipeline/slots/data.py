@@ -404,24 +404,3 @@ class ClipSampler:
                 at = slice(b * self.clip_len, (b + 1) * self.clip_len)
                 x[at] = self.cache.views[view[b] - 1, rows[b]]
         return torch.from_numpy(x).reshape(batch, self.clip_len, *x.shape[1:])
-
-
-class ImageThenClips:
-    """VIDEOSAUR's image phase: the first `image_steps` batches are single frames, then clips.
-
-    `sample(B)` -> (B * clip_len, 1, N, D) from `frames` for the first `image_steps` calls (as
-    many frames as a clip batch holds), (B, clip_len, N, D) from `clips` after.
-    """
-
-    def __init__(self, frames: ClipSampler, clips: ClipSampler, image_steps: int) -> None:
-        if frames.clip_len != 1:
-            raise ValueError(
-                f"the image phase samples single frames, got clip_len {frames.clip_len}"
-            )
-        self.frames, self.clips, self.image_steps, self.calls = frames, clips, image_steps, 0
-
-    def sample(self, batch: int) -> torch.Tensor:
-        self.calls += 1
-        if self.calls <= self.image_steps:
-            return self.frames.sample(batch * self.clips.clip_len)
-        return self.clips.sample(batch)

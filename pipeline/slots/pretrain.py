@@ -12,6 +12,7 @@ Shape legend: F eval frames, L clip length, N patches, D dim, K slots, S input s
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +27,6 @@ from pipeline.slots.config import PretrainConfig
 from pipeline.slots.data import (
     ClipSampler,
     FeatureCache,
-    ImageThenClips,
     VideoSource,
     build_backbone,
     entity_fractions,
@@ -197,6 +197,35 @@ def _write_rows(rows: list[dict[str, float]], stem: Path) -> None:
     stem.with_suffix(".json").write_text(json.dumps(rows, indent=1) + "\n")
 
 
+def train_image_then_clips(
+    model: torch.nn.Module,
+    frames: ClipSampler,
+    clips: ClipSampler,
+    cfg: PretrainConfig,
+    progress: bool,
+    score: Callable[[torch.nn.Module], dict[str, float]] | None,
+) -> tuple[list[dict[str, float]], float]:
+    """VIDEOSAUR's image phase, then its clips: two runs of `train`, each with a fresh optimiser.
+
+    The image phase feeds batch_size * clip_len single frames (feature reconstruction alone, as
+    DINOSAUR); the clip phase trains the predictor and the temporal loss at `clip_lr`. Returns
+    the joined curve (steps counted over both phases) and the mean steps per second."""
+    image = dataclasses.replace(
+        cfg,
+        steps=cfg.image_steps,
+        batch_size=cfg.batch_size * cfg.clip_len,
+        image_steps=0,
+        clip_lr=0.0,
+    )
+    video = dataclasses.replace(
+        cfg, steps=cfg.steps - cfg.image_steps, lr=cfg.clip_lr or cfg.lr, image_steps=0, clip_lr=0.0
+    )
+    first, image_rate = train(model, frames.sample, image, progress, score)
+    second, clip_rate = train(model, clips.sample, video, progress, score)
+    curve = first + [{**row, "step": row["step"] + image.steps} for row in second]
+    return curve, cfg.steps / (image.steps / image_rate + video.steps / clip_rate)
+
+
 def pretrain(
     cfg: PretrainConfig,
     out: Path,
@@ -230,12 +259,14 @@ def pretrain(
         model.feature_mean, model.feature_std = cache.channel_stats(sub)
     step = cfg.frame_step if cfg.model == "videosaur" else 1
     sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
-    if cfg.image_steps:
-        frames = ClipSampler(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
-        sampler = ImageThenClips(frames, sampler, cfg.image_steps)
     picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     score = held_out_scorer(cfg, cache, backbone, sources, picks) if cfg.score_every else None
-    curve, steps_per_second = train(model, sampler.sample, cfg, progress, score)
+    if cfg.image_steps:
+        frames = ClipSampler(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
+        fit = train_image_then_clips(model, frames, sampler, cfg, progress, score)
+    else:
+        fit = train(model, sampler.sample, cfg, progress, score)
+    curve, steps_per_second = fit
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(model, cfg, backbone.describe(), out)
     write_curve(curve, out)

@@ -9,7 +9,6 @@ from pipeline.slots.data import (
     ClipSampler,
     DemoSource,
     FeatureCache,
-    ImageThenClips,
     build_backbone,
     split_episodes,
     written_atomically,
@@ -47,19 +46,6 @@ def test_clip_sampler_stays_inside_episodes_and_follows_weights(tiny_store, back
     episode_of = np.searchsorted(np.concatenate([a.starts, n + b.starts]), rows, side="right")
     assert (episode_of == episode_of[:, :1]).all()  # a clip never crosses an episode boundary
     assert sampler.sample(4).shape == (4, 3, 16, 112)
-
-
-def test_image_phase_gives_single_frames_then_clips(tiny_store, backbone, tmp_path):
-    source = DemoSource(tiny_store, "corner2")
-    cache = FeatureCache.build([source], backbone, tmp_path, progress=False)
-    eps = [np.arange(len(source.starts))]
-    frames = ClipSampler(cache, [source], eps, [1.0], clip_len=1, step=1, seed=1)
-    clips = ClipSampler(cache, [source], eps, [1.0], clip_len=3, step=2, seed=0)
-    phased = ImageThenClips(frames, clips, image_steps=2)
-    shapes = [tuple(phased.sample(4).shape) for _ in range(3)]
-    assert shapes == [(12, 1, 16, 112), (12, 1, 16, 112), (4, 3, 16, 112)]
-    with pytest.raises(ValueError, match="single frames"):
-        ImageThenClips(clips, clips, 2)
 
 
 def test_crop_views_are_cached_per_episode_and_sampled(tiny_store, backbone, tmp_path):

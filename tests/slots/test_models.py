@@ -190,8 +190,9 @@ def test_straight_through_reaches_learned_queries(features):
         ({"model": "videosaur", "clip_len": 1}, "clip_len"),
         ({"model": "dinosaur", "decoder": "slotmixer"}, "slotmixer"),
         ({"model": "dinosaur", "image_steps": 10}, "image_steps is VIDEOSAUR's"),
-        ({"model": "videosaur", "image_steps": 3000, "steps": 3000}, "below steps"),
+        ({"model": "videosaur", "image_steps": 2950, "steps": 3000}, "outlast warmup_steps"),
         ({"model": "videosaur", "image_steps": -1}, "image_steps"),
+        ({"model": "videosaur", "clip_lr": 1e-4}, "only with image_steps"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):

@@ -72,10 +72,17 @@ def test_videosaur_image_phase_trains_on_frames_then_clips(tiny_store, tmp_path)
     from pipeline.slots.config import PretrainConfig
     from pipeline.slots.pretrain import pretrain
 
-    cfg = PretrainConfig(**{**SECTION, "model": "videosaur", "image_steps": 2})
+    cfg = PretrainConfig(
+        **{**SECTION, "model": "videosaur", "image_steps": 2, "clip_lr": 1e-4, "score_every": 2}
+    )
     pretrain(cfg, tmp_path / "model", tiny_store, tmp_path / "cache", progress=False)
     curve = json.loads((tmp_path / "model" / "loss.json").read_text())
-    assert curve[0]["timesim"] == 0.0 and curve[1]["timesim"] > 0.0  # steps 1-2, then 3-4
+    assert [row["step"] for row in curve] == [2, 4]
+    assert curve[0]["timesim"] == 0.0 and curve[1]["timesim"] > 0.0  # frames, then clips
+    assert curve[0]["lr"] == pytest.approx(4e-4, rel=0.01)
+    assert curve[1]["lr"] == pytest.approx(1e-4, rel=0.01)  # the clip phase's own rate
+    scores = json.loads((tmp_path / "model" / "scores.json").read_text())
+    assert [row["step"] for row in scores] == [2, 4]
 
 
 def test_unknown_section_is_a_clear_error(tmp_path):
