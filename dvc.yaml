@@ -120,6 +120,7 @@ stages:
       - pipeline/eval
       - pipeline/envs
       - pipeline/encoders
+      - pipeline/slots
       - pipeline/policies
       - data/demos/${evaluate.suite}
       - data/features/${evaluate.suite}/${item.encoder}.zarr
