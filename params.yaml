@@ -62,8 +62,8 @@ pretrain:
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
     featrec_weight: 1.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
     target_norm: patch
-    image_steps: 4800         # single frames first (as DINOSAUR): from scratch on clips the masks bind on some seeds only
-    steps: 7800               # then 3,000 steps on clips
+    image_steps: 2000         # single frames first (as DINOSAUR): from scratch on clips the masks bind on some seeds only
+    steps: 5000               # then 3,000 steps on clips
     clip_lr: 0.0001           # the clip phase's rate: at 4e-4 the temporal loss undoes the grouping
     schedule_steps: 100000
     batch_size: 16            # clips of 3 frames (48 single frames in the image phase)
