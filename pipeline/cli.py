@@ -11,6 +11,8 @@ from typing import Annotated, Any
 
 import typer
 
+from pipeline.errors import InputError, OutputExistsError
+
 app = typer.Typer(
     help="manirep: which visual representation (global, dense, slots) makes manipulation policies "
     "learn and generalise best. Stages run through `dvc repro`; these commands run one piece.",
@@ -26,19 +28,18 @@ ProgressOption = Annotated[bool, typer.Option(help="Show a progress bar.")]
 
 
 def clear_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn expected failures (bad input, bad stores) into a one-line message and exit code 2."""
-    from pipeline.config import ConfigError
-    from pipeline.registry import UnknownNameError
-    from pipeline.storage import StoreError
+    """Turn the project's own errors into a one-line message and exit code 2.
 
-    expected = (ConfigError, UnknownNameError, StoreError, FileExistsError, FileNotFoundError,
-                ValueError, KeyError)  # fmt: skip
+    Only `ManirepError` (bad input, a missing or damaged store, weights that cannot be found) is
+    caught: anything else is a bug and keeps its traceback.
+    """
+    from pipeline.errors import ManirepError
 
     @wraps(fn)
     def run(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
-        except expected as error:
+        except ManirepError as error:
             typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
             raise typer.Exit(code=2) from None
 
@@ -86,7 +87,7 @@ def render(
     from pipeline.demos.render import check_request
 
     if suite not in cfg:
-        raise ValueError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
+        raise InputError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
     out = out or Path("data/demos") / suite
     check_request(suite, cfg[suite])  # unknown tasks and cameras fail before any env is built
     summary = render_demos(
@@ -300,7 +301,7 @@ def profile(
     source = profile_path(name)
     load_params(source)
     if out.exists() and not force:
-        raise FileExistsError(
+        raise OutputExistsError(
             f"{out} exists; pass --force to replace it (commit it first to keep it)"
         )
     shutil.copyfile(source, out)
@@ -376,13 +377,37 @@ def tasks(suite: Annotated[str, typer.Option(help="A registered suite.")] = "met
     typer.echo("cameras: " + " ".join(found.cameras))
 
 
-def _mount_pretrain() -> None:
-    from pipeline.slots.cli import pretrain as _pretrain
+@app.command()
+@clear_errors
+def pretrain(
+    name: Annotated[str, typer.Option(help="A section under `pretrain:` in the params file.")],
+    params: ParamsOption = Path("params.yaml"),
+    demos: Annotated[
+        Path | None, typer.Option(help="Demo store used when the section lists no sources.")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Checkpoint folder [default: data/models/slots/<name>].")
+    ] = None,
+    metrics: MetricsOption = None,
+    cache: Annotated[Path, typer.Option(help="Folder of backbone feature caches.")] = Path(
+        "data/cache/slots"
+    ),
+    progress: ProgressOption = True,
+) -> None:
+    """Pretrain a slot model (DINOSAUR / VIDEOSAUR) on cached backbone features of robot video."""
+    from pipeline.config import pretrain_section
+    from pipeline.slots.pretrain import pretrain as run
 
-    app.command("pretrain")(_pretrain)
-
-
-_mount_pretrain()
+    cfg = pretrain_section(params, name)
+    result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress)
+    learned, kmeans = result.get("learned", {}), result.get("kmeans", {})
+    typer.echo(
+        f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "
+        f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} "
+        f"(k-means {kmeans.get('fg_ari')}), "
+        f"mBO {learned.get('mbo')} (k-means {kmeans.get('mbo')})"
+    )
+    write_metrics(metrics, result)
 
 
 def main() -> None:

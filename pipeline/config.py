@@ -15,13 +15,10 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 import yaml
 
 from pipeline.encoders.base import EncoderOptions
+from pipeline.errors import ConfigError, InputError
 from pipeline.slots.config import PretrainConfig
 
 C = TypeVar("C")
-
-
-class ConfigError(ValueError):
-    """A params file or section that does not match its dataclass."""
 
 
 def _describe(value: Any) -> str:
@@ -113,14 +110,27 @@ def from_mapping(cls: type[C], data: Any, where: str = "") -> C:
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping at the top."""
+    """Read a YAML file that must hold a mapping at the top; a syntax error names line and column."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"params file {str(path)!r} does not exist")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ConfigError(_yaml_error_message(path, error)) from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top, got {_describe(data)}")
     return data
+
+
+def _yaml_error_message(path: Path, error: yaml.YAMLError) -> str:
+    """`file:line:column: problem` for a YAML syntax error (1-based line and column)."""
+    mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
+    problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+    context = getattr(error, "context", None)
+    where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
+    detail = f"{problem} ({context})" if context else problem
+    return f"{where}: YAML syntax error: {detail}"
 
 
 def to_mapping(obj: Any) -> Any:
@@ -177,17 +187,17 @@ class RenderConfig:
         positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames")
         for name in positive:
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
         if self.post_success_steps < 0:
-            raise ValueError(f"post_success_steps must be >= 0, got {self.post_success_steps}")
+            raise InputError(f"post_success_steps must be >= 0, got {self.post_success_steps}")
         if min(self.resolution) <= 0:
-            raise ValueError(f"resolution must be positive, got {list(self.resolution)}")
+            raise InputError(f"resolution must be positive, got {list(self.resolution)}")
         if not self.tasks:
-            raise ValueError("tasks must name at least one task")
+            raise InputError("tasks must name at least one task")
         if len(set(self.tasks)) != len(self.tasks):
-            raise ValueError(f"tasks repeat: {list(self.tasks)}")
+            raise InputError(f"tasks repeat: {list(self.tasks)}")
         if self.shard_frames % self.chunk_frames:
-            raise ValueError(
+            raise InputError(
                 f"shard_frames ({self.shard_frames}) must be a multiple of chunk_frames "
                 f"({self.chunk_frames})"
             )
@@ -206,9 +216,9 @@ class EncodeConfig:
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0:
-            raise ValueError(f"batch_size must be positive, got {self.batch_size}")
+            raise InputError(f"batch_size must be positive, got {self.batch_size}")
         if self.threads < 0:
-            raise ValueError(f"threads must be >= 0, got {self.threads}")
+            raise InputError(f"threads must be >= 0, got {self.threads}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -251,15 +261,15 @@ class TrainConfig:
         for name in ("history", "chunk", "width", "layers", "heads", "head_hidden", "steps",
                      "batch_size", "eval_every", "checkpoint_every"):  # fmt: skip
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
         if self.width % self.heads:
-            raise ValueError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
+            raise InputError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
         if not 0 <= self.val_fraction < 1:
-            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+            raise InputError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.lr <= 0 or not 0 <= self.dropout < 1:
-            raise ValueError(f"lr must be > 0 and dropout in [0, 1), got {self.lr}, {self.dropout}")
+            raise InputError(f"lr must be > 0 and dropout in [0, 1), got {self.lr}, {self.dropout}")
         if self.warmup_steps < 0 or self.threads < 0:
-            raise ValueError("warmup_steps and threads must be >= 0")
+            raise InputError("warmup_steps and threads must be >= 0")
 
 
 DEFAULT_CONDITIONS = ("id", "distractors-easy", "distractors-hard", "textures", "lighting")
@@ -293,12 +303,12 @@ class EvalConfig:
     def __post_init__(self) -> None:
         for name in ("episodes_per_task", "horizon", "envs"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("workers", "videos_per_condition", "check_frames"):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+                raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.conditions or len(set(self.conditions)) != len(self.conditions):
-            raise ValueError(
+            raise InputError(
                 f"conditions must be non-empty and not repeat: {list(self.conditions)}"
             )
 
@@ -314,11 +324,11 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         if len(set(self.seeds)) != len(self.seeds) or len(set(self.encoders)) != len(self.encoders):
-            raise ValueError(
+            raise InputError(
                 f"encoders and seeds must not repeat: {list(self.encoders)}, {list(self.seeds)}"
             )
         if not self.seeds:
-            raise ValueError("seeds must name at least one seed")
+            raise InputError("seeds must name at least one seed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -345,14 +355,14 @@ class Params:
     def __post_init__(self) -> None:
         both = set(self.encoders) & set(self.pretrain)
         if both:
-            raise ValueError(
+            raise InputError(
                 f"{sorted(both)} are both under `encoders:` and `pretrain:`; rename one"
             )
         unknown = [
             e for e in self.sweep.encoders if e not in self.encoders and e not in self.pretrain
         ]
         if unknown:
-            raise ValueError(
+            raise InputError(
                 f"sweep.encoders {unknown} are neither under `encoders:` ({sorted(self.encoders)}) "
                 f"nor under `pretrain:` ({sorted(self.pretrain)})"
             )
@@ -365,7 +375,7 @@ class Params:
         if name in self.pretrain:
             checkpoint = str(Path("data/models/slots") / name)
             return self.pretrain[name].model, EncoderOptions(extra={"checkpoint": checkpoint})
-        raise ValueError(
+        raise InputError(
             f"no encoder {name!r}: it is neither under `encoders:` ({sorted(self.encoders)}) nor "
             f"under `pretrain:` ({sorted(self.pretrain)})"
         )
@@ -374,3 +384,11 @@ class Params:
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml`."""
     return from_mapping(Params, read_yaml(path), where=str(path))
+
+
+def pretrain_section(params: str | Path, name: str) -> PretrainConfig:
+    """The `pretrain.<name>` section of the params file, checked, without the other sections."""
+    sections = read_yaml(params).get("pretrain") or {}
+    if name not in sections:
+        raise ConfigError(f"{params} has no pretrain.{name} section; it has {sorted(sections)}")
+    return from_mapping(PretrainConfig, sections[name], where=f"{params}:pretrain.{name}")

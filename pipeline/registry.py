@@ -5,14 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
+from pipeline.errors import InputError, UnknownNameError
+
 T = TypeVar("T")
-
-
-class UnknownNameError(KeyError):
-    """A name that is not registered; the message lists the registered ones."""
-
-    def __str__(self) -> str:  # KeyError quotes its message; show it plainly
-        return str(self.args[0])
 
 
 class Registry(Generic[T]):
@@ -27,7 +22,7 @@ class Registry(Generic[T]):
 
         def decorate(obj: T) -> T:
             if name in self._items:
-                raise ValueError(f"{self.what} {name!r} is already registered")
+                raise InputError(f"{self.what} {name!r} is already registered")
             self._items[name] = obj
             return obj
 

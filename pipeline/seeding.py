@@ -10,12 +10,14 @@ import zlib
 
 import numpy as np
 
+from pipeline.errors import InputError
+
 SPLITS = ("demo", "eval", "scene")
 
 
 def seed_for(split: str, base_seed: int, task: str, index: int, attempt: int = 0) -> int:
     """The seed of episode `index` (try `attempt`) of `task` in `split`."""
     if split not in SPLITS:
-        raise ValueError(f"unknown seed split {split!r}; allowed: {list(SPLITS)}")
+        raise InputError(f"unknown seed split {split!r}; allowed: {list(SPLITS)}")
     words = [zlib.crc32(split.encode()), base_seed, zlib.crc32(task.encode()), index, attempt]
     return int(np.random.SeedSequence(words).generate_state(1)[0] >> 1)

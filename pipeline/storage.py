@@ -18,12 +18,10 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec, ZstdCodec
 
+from pipeline.errors import InputError, OutputExistsError, StoreError
+
 ATTRS_KEY = "manirep"
 CHUNK_KEYS = {"name": "default", "separator": "."}
-
-
-class StoreError(RuntimeError):
-    """A store that is missing, half-written, of another schema, or not what the reader expects."""
 
 
 def compressor(name: str) -> Any:
@@ -34,7 +32,7 @@ def compressor(name: str) -> Any:
         return BloscCodec(cname="lz4", clevel=5, shuffle="shuffle")
     if name == "none":
         return None
-    raise ValueError(f"unknown compressor {name!r}; allowed: zstd, lz4, none")
+    raise InputError(f"unknown compressor {name!r}; allowed: zstd, lz4, none")
 
 
 def create_time_array(
@@ -48,7 +46,7 @@ def create_time_array(
 ) -> zarr.Array:
     """An empty (0, *frame_shape) array that grows along time, chunked and sharded along time."""
     if shard_frames % chunk_frames:
-        raise ValueError(
+        raise InputError(
             f"shard_frames {shard_frames} must be a multiple of chunk_frames {chunk_frames}"
         )
     codec_obj = compressor(codec)
@@ -117,7 +115,7 @@ def finalise(partial: Path, final: Path, overwrite: bool) -> None:
     final.parent.mkdir(parents=True, exist_ok=True)
     if final.exists():
         if not overwrite:
-            raise FileExistsError(
+            raise OutputExistsError(
                 f"{final} already exists; pass --overwrite to replace it (or move it away first)"
             )
         old = final.with_name(final.name + ".replaced")

@@ -72,3 +72,39 @@ def test_missing_policy_checkpoint_exit_2(tmp_path, tiny_store):
                                  "--demos", str(tiny_store), "--policy", str(tmp_path / "none"),
                                  "--out", str(tmp_path / "e")])  # fmt: skip
     assert result.exit_code == 2 and "run the train stage" in result.output
+
+
+def test_yaml_syntax_error_names_file_line_and_column(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("render:\n  metaworld:\n    tasks: [button-press\n    demos_per_task: 1\n")
+    result = runner.invoke(app, ["render", "-p", str(params), "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2
+    assert f"{params}:4:" in result.output and "YAML syntax error" in result.output
+    assert "Traceback" not in result.output and result.exception.__class__ is SystemExit
+
+
+def test_unexpected_errors_keep_their_traceback(tmp_path, monkeypatch):
+    """Only the project's own errors become one-line messages; a bug's ValueError propagates."""
+    import pipeline.envs
+
+    def broken(name):
+        raise ValueError("a bug, not bad input")
+
+    monkeypatch.setattr(pipeline.envs.SUITES, "get", broken)
+    result = runner.invoke(app, ["tasks", "--suite", "metaworld"])
+    assert result.exit_code == 1 and isinstance(result.exception, ValueError)
+
+
+def test_unknown_condition_fails_before_any_rollout(tmp_path, tiny_store, monkeypatch):
+    import pipeline.eval.evaluate
+
+    def no_rollouts(*args, **kwargs):
+        raise AssertionError("rollouts started before every condition was checked")
+
+    monkeypatch.setattr(pipeline.eval.evaluate, "start_hosts", no_rollouts)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"evaluate": {"conditions": ["id", "fog"]}}))
+    result = runner.invoke(app, ["evaluate", "--encoder", "expert", "-p", str(params), "--demos",
+                                 str(tiny_store), "--out", str(tmp_path / "e")])  # fmt: skip
+    assert result.exit_code == 2 and "'fog'" in result.output and "lighting" in result.output
+    assert not (tmp_path / "e").exists()

@@ -15,6 +15,7 @@ import zarr
 from pipeline import storage
 from pipeline.demos.schema import SCHEMA
 from pipeline.demos.windows import WindowSampler
+from pipeline.errors import UnknownNameError
 
 
 class DemoStore:
@@ -68,7 +69,7 @@ class DemoStore:
         try:
             return self._group[name]
         except KeyError:
-            raise KeyError(
+            raise UnknownNameError(
                 f"{self.path} has no array {name!r}; it has {self.array_names()}"
             ) from None
 
@@ -89,7 +90,7 @@ class DemoStore:
     def episodes_of(self, task: str) -> np.ndarray:
         """Positions of the episodes of `task`."""
         if task not in self.tasks:
-            raise KeyError(f"{self.path} has no task {task!r}; it has {list(self.tasks)}")
+            raise UnknownNameError(f"{self.path} has no task {task!r}; it has {list(self.tasks)}")
         return np.flatnonzero(self.episodes["task"] == task)
 
     def task_ids(self) -> np.ndarray:

@@ -22,6 +22,7 @@ from pipeline.config import RenderConfig, to_mapping
 from pipeline.demos.schema import SCHEMA, demo_arrays
 from pipeline.demos.writer import StoreWriter
 from pipeline.envs.base import SUITES, Env, RenderSettings
+from pipeline.errors import InputError
 from pipeline.seeding import seed_for
 
 
@@ -246,13 +247,13 @@ def check_request(suite_name: str, cfg: RenderConfig) -> tuple[str, ...]:
     known = suite.tasks()
     tasks = tuple(suite.canonical_task(t) for t in cfg.tasks)
     if len(set(tasks)) != len(tasks):
-        raise ValueError(f"tasks repeat: {list(cfg.tasks)}")
+        raise InputError(f"tasks repeat: {list(cfg.tasks)}")
     unknown = [t for t in tasks if t not in known]
     if unknown:
-        raise ValueError(f"unknown {suite_name} task(s) {unknown}; valid: {', '.join(known)}")
+        raise InputError(f"unknown {suite_name} task(s) {unknown}; valid: {', '.join(known)}")
     bad = [c for c in cfg.cameras if c not in suite.cameras]
     if bad:
-        raise ValueError(f"unknown {suite_name} camera(s) {bad}; valid: {', '.join(suite.cameras)}")
+        raise InputError(f"unknown {suite_name} camera(s) {bad}; valid: {', '.join(suite.cameras)}")
     if cfg.horizon > suite.horizon:
-        raise ValueError(f"horizon {cfg.horizon} exceeds {suite_name}'s limit of {suite.horizon}")
+        raise InputError(f"horizon {cfg.horizon} exceeds {suite_name}'s limit of {suite.horizon}")
     return tasks

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.errors import InputError
+
 
 @dataclass(frozen=True)
 class Windows:
@@ -45,13 +47,13 @@ class WindowSampler:
             episodes: positions of the episodes to draw windows from; all when None.
         """
         if history < 1 or chunk < 1:
-            raise ValueError(
+            raise InputError(
                 f"history and chunk must be >= 1, got history={history}, chunk={chunk}"
             )
         self.starts = np.asarray(starts, dtype=np.int64)
         self.lengths = np.asarray(lengths, dtype=np.int64)
         if self.starts.shape != self.lengths.shape:
-            raise ValueError("starts and lengths must have the same shape")
+            raise InputError("starts and lengths must have the same shape")
         self.history = history
         self.chunk = chunk
         selected = np.arange(len(self.starts)) if episodes is None else np.asarray(episodes)

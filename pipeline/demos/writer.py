@@ -19,6 +19,7 @@ import zarr
 
 from pipeline import storage
 from pipeline.demos.schema import EPISODE_COLUMNS, ArraySpec
+from pipeline.errors import InputError, OutputExistsError
 
 
 def partial_path(final: Path, request: dict[str, Any]) -> Path:
@@ -59,7 +60,7 @@ class StoreWriter:
     ) -> None:
         self.final = Path(final)
         if self.final.exists() and not overwrite:
-            raise FileExistsError(
+            raise OutputExistsError(
                 f"{self.final} already exists; pass --overwrite to replace it (or move it away)"
             )
         storage.check_writable(self.final)
@@ -112,13 +113,13 @@ class StoreWriter:
         """Append one episode's arrays (each (L, *frame_shape)); returns its content digest."""
         missing = sorted({s.name for s in self.specs} - set(arrays))
         if missing:
-            raise ValueError(f"episode is missing arrays {missing}")
+            raise InputError(f"episode is missing arrays {missing}")
         length = len(arrays[self.specs[0].name])
         ordered = []
         for spec in self.specs:
             values = np.asarray(arrays[spec.name], dtype=spec.dtype)
             if values.shape != (length, *spec.frame_shape):
-                raise ValueError(
+                raise InputError(
                     f"array {spec.name}: shape {values.shape}, expected {(length, *spec.frame_shape)}"
                 )
             ordered.append(values)

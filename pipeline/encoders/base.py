@@ -13,6 +13,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from pipeline.errors import InputError
 from pipeline.registry import Registry
 
 Kind = Literal["global", "dense", "slots"]
@@ -55,7 +56,7 @@ class EncoderOptions:
 
     def __post_init__(self) -> None:
         if self.image_size is not None and self.image_size <= 0:
-            raise ValueError(f"image_size must be positive, got {self.image_size}")
+            raise InputError(f"image_size must be positive, got {self.image_size}")
 
 
 EncoderFactory = Callable[[EncoderOptions], FrozenEncoder]

@@ -11,6 +11,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from pipeline.errors import InputError
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -27,7 +29,7 @@ class Preprocess:
 
     def __call__(self, frames: np.ndarray) -> torch.Tensor:
         if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-            raise ValueError(
+            raise InputError(
                 f"frames must be uint8 (B, H, W, 3), got {frames.dtype} {frames.shape}"
             )
         if not frames.flags.writeable or not frames.flags.c_contiguous:

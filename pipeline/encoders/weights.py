@@ -16,9 +16,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-
-class WeightsNotFound(FileNotFoundError):
-    """No weights file could be found or fetched; the message says how to fetch it."""
+from pipeline.errors import WeightsNotFound
 
 
 @dataclass(frozen=True)

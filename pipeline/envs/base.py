@@ -11,6 +11,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from pipeline.errors import InputError
 from pipeline.registry import Registry
 
 Quality = Literal["fast", "balanced", "default"]
@@ -33,13 +34,13 @@ class RenderSettings:
 
     def __post_init__(self) -> None:
         if not self.cameras:
-            raise ValueError("at least one camera is needed")
+            raise InputError("at least one camera is needed")
         if len(set(self.cameras)) != len(self.cameras):
-            raise ValueError(f"cameras repeat: {list(self.cameras)}")
+            raise InputError(f"cameras repeat: {list(self.cameras)}")
         if self.height <= 0 or self.width <= 0:
-            raise ValueError(f"image size must be positive, got {self.height}x{self.width}")
+            raise InputError(f"image size must be positive, got {self.height}x{self.width}")
         if self.quality not in QUALITIES:
-            raise ValueError(f"unknown render quality {self.quality!r}; allowed: {list(QUALITIES)}")
+            raise InputError(f"unknown render quality {self.quality!r}; allowed: {list(QUALITIES)}")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from pipeline.envs.metaworld_tasks import (
     canonical_task,
 )
 from pipeline.envs.render import CameraRig, apply_quality
+from pipeline.errors import InputError
 
 SceneEdit = Callable[[mujoco.MjSpec], None]
 ResetHook = Callable[[Any, int], None]  # (the raw MetaWorld env, episode seed)
@@ -44,7 +45,7 @@ def check_tasks(tasks: tuple[str, ...]) -> tuple[str, ...]:
     out = tuple(canonical_task(t) for t in tasks)
     unknown = [t for t in out if t not in known]
     if unknown:
-        raise ValueError(f"unknown MetaWorld task(s) {unknown}; valid: {', '.join(known)}")
+        raise InputError(f"unknown MetaWorld task(s) {unknown}; valid: {', '.join(known)}")
     return out
 
 
@@ -52,7 +53,7 @@ def check_cameras(cameras: tuple[str, ...]) -> None:
     """An unknown camera is an error listing the valid ones."""
     unknown = [c for c in cameras if c not in CAMERAS]
     if unknown:
-        raise ValueError(f"unknown MetaWorld camera(s) {unknown}; valid: {', '.join(CAMERAS)}")
+        raise InputError(f"unknown MetaWorld camera(s) {unknown}; valid: {', '.join(CAMERAS)}")
 
 
 def _env_class(task: str, scene_edit: SceneEdit | None) -> type:
@@ -96,7 +97,7 @@ def entity_table(model: mujoco.MjModel) -> tuple[tuple[str, ...], np.ndarray]:
             names.append(name)
             top_entity[body] = len(names) - 1
     if len(names) > 255:
-        raise ValueError(f"{len(names)} entities do not fit a uint8 segmentation map")
+        raise InputError(f"{len(names)} entities do not fit a uint8 segmentation map")
     return tuple(names), top_entity[model.geom_bodyid].astype(np.uint8)
 
 

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.base import RenderSettings
+from pipeline.errors import InputError
 
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
 
@@ -54,7 +55,7 @@ class CameraRig:
         self._seg = None
         if settings.segmentation:
             if geom_entity is None:
-                raise ValueError("segmentation needs the geom -> entity table")
+                raise InputError("segmentation needs the geom -> entity table")
             self._seg = mujoco.Renderer(model, settings.height, settings.width)
             self._seg.enable_segmentation_rendering()
             # id -1 (nothing drawn) maps to background through the extra last slot

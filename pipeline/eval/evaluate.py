@@ -22,6 +22,8 @@ from pipeline.config import EvalConfig, Params
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import FrozenEncoder, build_encoder
 from pipeline.envs.base import RenderSettings
+from pipeline.envs.conditions import build_condition
+from pipeline.errors import OutputExistsError, RunFailed
 from pipeline.eval.metrics import summarize
 from pipeline.eval.rollout import Actor, ExpertActor, Job, PolicyActor, run_rollouts
 from pipeline.eval.video import write_video
@@ -104,7 +106,7 @@ def build_actor(
     if features is not None:
         worst = check_online_features(encoder, demos, features, params.evaluate.check_frames)
         if worst > 5e-2:
-            raise RuntimeError(f"online features differ from the stored ones by {worst:.3g}: the rollout "
+            raise RunFailed(f"online features differ from the stored ones by {worst:.3g}: the rollout "
                                "encoder does not see what the encode stage saw")  # fmt: skip
         check = {"online_vs_stored_max_abs": worst}
     return PolicyActor(runner, encoder, demos.cameras), check
@@ -123,7 +125,11 @@ def evaluate(
     """Roll out the policy of (`encoder_name`, `seed`) under every configured condition."""
     cfg = params.evaluate
     if (out / "summary.json").exists() and not overwrite:
-        raise FileExistsError(f"{out} already holds an evaluation; pass --overwrite to replace it")
+        raise OutputExistsError(
+            f"{out} already holds an evaluation; pass --overwrite to replace it"
+        )
+    for condition in cfg.conditions:
+        build_condition(condition)  # an unknown name fails here, before any rollout runs
     demos = DemoStore(demos_path or Path("data/demos") / cfg.suite)
     actor, check = build_actor(params, encoder_name, seed, demos, policy)
     settings = demo_settings(demos)

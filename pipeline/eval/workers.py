@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.envs.base import RenderSettings
+from pipeline.errors import InputError
 
 
 @dataclass
@@ -144,7 +145,7 @@ def start_hosts(
 ) -> list[Any]:
     """`n_envs` envs stepped in lockstep, spread over `n_workers` processes (0: this process)."""
     if n_workers < 0 or n_envs < 1:
-        raise ValueError(f"need workers >= 0 and envs >= 1, got workers={n_workers}, envs={n_envs}")
+        raise InputError(f"need workers >= 0 and envs >= 1, got workers={n_workers}, envs={n_envs}")
     if n_workers == 0:
         return [LocalHost(condition, pool, settings) for _ in range(n_envs)]
     n_workers = min(n_workers, n_envs)

@@ -22,6 +22,7 @@ from pipeline.demos.reader import DemoStore
 from pipeline.demos.schema import EPISODE_COLUMNS
 from pipeline.demos.writer import StoreWriter
 from pipeline.encoders.base import EncoderOptions, FrozenEncoder, build_encoder
+from pipeline.errors import InputError
 from pipeline.features.schema import SCHEMA, feature_arrays
 
 
@@ -91,11 +92,11 @@ def encode_store(
 ) -> EncodeSummary:
     """Encode every frame of every camera of `demos` with `encoder` into a feature store at `out`."""
     if batch_size <= 0:
-        raise ValueError(f"batch_size must be positive, got {batch_size}")
+        raise InputError(f"batch_size must be positive, got {batch_size}")
     if threads > 0:
         torch.set_num_threads(threads)
     if encoder.needs_segmentation and not demos.request.get("segmentation"):
-        raise ValueError(
+        raise InputError(
             f"{encoder.name} needs segmentation maps; {demos.path} was rendered without"
         )
     mask_shape = getattr(encoder, "mask_shape", None)

@@ -14,6 +14,7 @@ import zarr
 
 from pipeline import storage
 from pipeline.demos.windows import WindowSampler
+from pipeline.errors import UnknownNameError
 from pipeline.features.schema import SCHEMA
 
 ENCODER_KEYS = ("name", "kind", "token_shape", "weights_sha256")
@@ -87,7 +88,9 @@ class FeatureStore:
     def tokens(self, camera: str) -> zarr.Array:
         """The (T, N, D) float16 tokens of `camera`."""
         if camera not in self.cameras:
-            raise KeyError(f"{self.path} has no camera {camera!r}; it has {list(self.cameras)}")
+            raise UnknownNameError(
+                f"{self.path} has no camera {camera!r}; it has {list(self.cameras)}"
+            )
         return self._group[f"tokens/{camera}"]
 
     def load(self) -> np.ndarray:

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
+from pipeline.errors import InputError, MissingInputError
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.normalize import Normalizer
 
@@ -45,7 +46,7 @@ class PolicyBundle:
         for key in ("name", "kind", "token_shape", "weights_sha256"):
             have, want = _plain(self.encoder.get(key)), _plain(encoder.get(key))
             if have != want:
-                raise ValueError(
+                raise InputError(
                     f"this policy was trained on features with {key}={have!r}; got {key}={want!r}"
                 )
 
@@ -80,11 +81,11 @@ def load_checkpoint(path: str | Path) -> PolicyBundle:
     """Read a checkpoint folder written by `save_checkpoint`."""
     path = Path(path)
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
-        raise FileNotFoundError(f"{path} is not a policy checkpoint (no config.json / model.safetensors); "
+        raise MissingInputError(f"{path} is not a policy checkpoint (no config.json / model.safetensors); "
                                 "run the train stage")  # fmt: skip
     config = json.loads((path / "config.json").read_text())
     if config.get("schema") != CHECKPOINT_SCHEMA:
-        raise ValueError(
+        raise InputError(
             f"{path} has schema {config.get('schema')!r}, expected {CHECKPOINT_SCHEMA!r}"
         )
     tensors = load_file(str(path / "model.safetensors"))

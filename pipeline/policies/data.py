@@ -15,6 +15,7 @@ import torch
 
 from pipeline.demos.reader import DemoStore
 from pipeline.demos.windows import WindowSampler
+from pipeline.errors import InputError
 from pipeline.features.reader import FeatureStore
 from pipeline.policies.normalize import Normalizer
 
@@ -37,7 +38,7 @@ def load_policy_data(demos: DemoStore, features: FeatureStore | None) -> PolicyD
     """Read proprio and actions from the demo store and tokens from its feature store."""
     if features is not None:
         if features.source != demos.fingerprint:
-            raise ValueError(
+            raise InputError(
                 f"{features.path} was computed from another demo store than {demos.path}; "
                 "re-run the encode stage"
             )

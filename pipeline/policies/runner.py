@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from pipeline.errors import InputError, UnknownNameError
 from pipeline.policies.checkpoint import PolicyBundle
 
 AGGREGATION_K = 0.01
@@ -46,7 +47,7 @@ class PolicyRunner:
     def _task(self, instructions: list[str]) -> np.ndarray:
         unknown = sorted({t for t in instructions if t not in self._task_index})
         if unknown:
-            raise KeyError(
+            raise UnknownNameError(
                 f"the policy was not trained on {unknown}; it knows {self.bundle.instructions}"
             )
         return self.bundle.task_embeddings[[self._task_index[t] for t in instructions]]
@@ -56,7 +57,7 @@ class PolicyRunner:
     ) -> np.ndarray:
         """(B, V, N, D) tokens (None if blind), (B, P) raw proprio -> (B, A) raw actions."""
         if len(proprio) != self.n:
-            raise ValueError(f"act got {len(proprio)} environments after reset({self.n})")
+            raise InputError(f"act got {len(proprio)} environments after reset({self.n})")
         if tokens is not None and self.cfg.kind != "blind":
             self._tokens.append(np.asarray(tokens, np.float32))
         self._proprio.append(self.bundle.proprio_norm(np.asarray(proprio, np.float32)))

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from pipeline.errors import OutputExistsError, RunFailed
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
 from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
@@ -29,7 +30,7 @@ from pipeline.policies.normalize import Normalizer
 from pipeline.storage import digest_json
 
 
-class NonFiniteLoss(RuntimeError):
+class NonFiniteLoss(RunFailed):
     """The training loss became NaN or infinite."""
 
 
@@ -120,7 +121,7 @@ def train_policy(
                           {"request": request, "train_episodes": train_eps.tolist(),
                            "val_episodes": val_eps.tolist()})  # fmt: skip
     if (out / "policy").exists():
-        raise FileExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
+        raise OutputExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
     work.mkdir(parents=True, exist_ok=True)
     step, log = _resume(work, request, model, optim)
     bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step", disable=not progress)

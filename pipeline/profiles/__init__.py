@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.errors import InputError
+
 PROFILES_DIR = Path(__file__).parent
 
 
@@ -17,5 +19,5 @@ def profile_path(name: str) -> Path:
     """The YAML file of profile `name`; an unknown name lists the known ones."""
     path = PROFILES_DIR / f"{name}.yaml"
     if not path.is_file():
-        raise ValueError(f"unknown profile {name!r}; known: {', '.join(profile_names())}")
+        raise InputError(f"unknown profile {name!r}; known: {', '.join(profile_names())}")
     return path

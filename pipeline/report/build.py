@@ -16,12 +16,13 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipeline.errors import MissingInputError
 from pipeline.report.plots import bar_chart
 from pipeline.report.tables import (
     COLUMNS,
+    environment_table,
     generalization_table,
     load_summaries,
-    environment_table,
     markdown,
     per_task_table,
 )
@@ -61,7 +62,7 @@ def build_report(
     """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns metrics."""
     summaries = load_summaries(eval_root)
     if not summaries:
-        raise FileNotFoundError(
+        raise MissingInputError(
             f"no evaluation summaries under {eval_root}; run the evaluate stages"
         )
     out.mkdir(parents=True, exist_ok=True)

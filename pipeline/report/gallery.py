@@ -16,6 +16,7 @@ import numpy as np
 
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import PoolName, make_env
+from pipeline.errors import InputError
 from pipeline.seeding import seed_for
 
 CELL_INCHES = 1.8
@@ -84,7 +85,7 @@ def condition_gallery(
         The path of the written PNG.
     """
     if not tasks or not conditions:
-        raise ValueError(f"a gallery needs tasks and conditions, got {tasks!r} x {conditions!r}")
+        raise InputError(f"a gallery needs tasks and conditions, got {tasks!r} x {conditions!r}")
     single = replace(settings, cameras=(camera,), segmentation=False)
     seeds = {t: seed_for(SPLIT_OF_POOL[pool], seed, t, 0) for t in tasks}
     frames = [[first_frame(t, c, single, pool, seeds[t]) for c in conditions] for t in tasks]

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.errors import InputError
+
 CROP_STREAM = 0x63726F70  # keeps crop draws apart from every other seeded stream
 
 
@@ -29,9 +31,9 @@ class CropViews:
 
     def __post_init__(self) -> None:
         if self.count < 0:
-            raise ValueError(f"crop view count must be >= 0, got {self.count}")
+            raise InputError(f"crop view count must be >= 0, got {self.count}")
         if not 0.0 < self.min_scale <= 1.0:
-            raise ValueError(f"crop min_scale must be in (0, 1], got {self.min_scale}")
+            raise InputError(f"crop min_scale must be in (0, 1], got {self.min_scale}")
 
     def describe(self) -> dict[str, float | int]:
         return {"count": self.count, "min_scale": self.min_scale, "seed": self.seed}

@@ -13,6 +13,7 @@ from typing import Any
 
 from torch import nn
 
+from pipeline.errors import InputError, MissingInputError
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.videosaur import Videosaur
@@ -78,12 +79,12 @@ def read_meta(folder: Path) -> dict[str, Any]:
     """The checkpoint's `config.json`; refuses other formats."""
     path = Path(folder) / CONFIG
     if not path.is_file():
-        raise FileNotFoundError(
+        raise MissingInputError(
             f"{folder} is not a slot checkpoint: no {CONFIG}; run `manirep pretrain`"
         )
     meta = json.loads(path.read_text())
     if meta.get("format") != FORMAT:
-        raise ValueError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        raise InputError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
     return meta
 
 

@@ -26,6 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline.encoders.preprocess import Preprocess
+from pipeline.errors import InputError, UnknownNameError
 from pipeline.slots.augment import CropViews, crop
 
 
@@ -55,7 +56,7 @@ class DemoSource:
         self.store = DemoStore(path)
         self.camera = camera or self.store.cameras[0]
         if self.camera not in self.store.cameras:
-            raise KeyError(
+            raise UnknownNameError(
                 f"{path} has no camera {self.camera!r}; it has {list(self.store.cameras)}"
             )
         self.name = f"{Path(path).name}/{self.camera}"
@@ -82,7 +83,7 @@ class LeRobotSource:
         keys = [k for k, f in self.dataset.features.items() if f.get("dtype") in ("image", "video")]
         self.key = key or (keys[0] if keys else "")
         if self.key not in keys:
-            raise KeyError(f"{root} has no image feature {self.key!r}; it has {keys}")
+            raise UnknownNameError(f"{root} has no image feature {self.key!r}; it has {keys}")
         episode = np.asarray(self.dataset.hf_dataset["episode_index"])
         change = np.flatnonzero(np.diff(episode)) + 1
         self.starts = np.concatenate([[0], change]).astype(np.int64)
@@ -112,7 +113,7 @@ def open_source(path: str | Path, fmt: str = "demos", camera: str | None = None)
         return DemoSource(path, camera)
     if fmt == "lerobot":
         return LeRobotSource(path, camera)
-    raise ValueError(f"unknown source format {fmt!r}; known: demos, lerobot")
+    raise InputError(f"unknown source format {fmt!r}; known: demos, lerobot")
 
 
 @dataclass
@@ -160,7 +161,7 @@ def build_backbone(
 
         stages = {16: 5, 8: 3}
         if stride not in stages:
-            raise ValueError(f"Lite0 feature stride must be 8 or 16, got {stride}")
+            raise InputError(f"Lite0 feature stride must be 8 or 16, got {stride}")
         model, sha = lite0_backbone(options)
         network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
@@ -168,13 +169,13 @@ def build_backbone(
         from pipeline.encoders.families.dinov2 import PREPROCESS, SIZE, Tokens, dinov2_vitb14
 
         if stride != 14 or image_size != SIZE:
-            raise ValueError(
+            raise InputError(
                 f"DINOv2 runs at stride 14 and {SIZE} px, got {stride} and {image_size}"
             )
         vit, sha = dinov2_vitb14(options)
         network, dim, preprocess = Tokens(vit, cls=False), 768, PREPROCESS
     else:
-        raise ValueError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
+        raise InputError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
     side = math.ceil(preprocess.crop / stride)
     return FeatureBackbone(name, stride, freeze(network), preprocess, (side, side), dim, sha)
 
@@ -405,7 +406,7 @@ class ClipSampler:
             dtype=np.float64,
         )
         if w.sum() == 0:
-            raise ValueError(
+            raise InputError(
                 f"no episode is long enough for clips of {clip_len} frames {step} apart"
             )
         self.weights = w / w.sum()

@@ -20,6 +20,7 @@ from typing import Any
 
 import torch
 
+from pipeline.errors import UnknownNameError
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.videosaur import Videosaur
 
@@ -55,7 +56,7 @@ def map_state(
                 new = re.sub(pattern, repl.replace("<grouper>", grouper), key)
                 break
         else:
-            raise KeyError(
+            raise UnknownNameError(
                 f"unexpected key {key!r} in a released "
                 f"{'VIDEOSAUR' if video else 'DINOSAUR'} checkpoint"
             )
@@ -130,7 +131,7 @@ def build_released(
     missing = set(model.state_dict()) - set(state) - {"feature_mean", "feature_std"}
     unexpected = set(state) - set(model.state_dict())
     if missing or unexpected:
-        raise KeyError(
+        raise UnknownNameError(
             f"released checkpoint does not fit: lacks {sorted(missing)}, extra {sorted(unexpected)}"
         )
     model.load_state_dict(state, strict=False)

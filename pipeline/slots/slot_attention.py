@@ -15,6 +15,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from pipeline.errors import InputError
+
 
 class MLP(nn.Module):
     """`layers`: [LayerNorm] Linear ReLU ... Linear; optionally residual (input added back)."""
@@ -29,7 +31,7 @@ class MLP(nn.Module):
     ) -> None:
         super().__init__()
         if residual and inp != out:
-            raise ValueError(f"a residual MLP needs inp == out, got {inp} and {out}")
+            raise InputError(f"a residual MLP needs inp == out, got {inp} and {out}")
         layers: list[nn.Module] = [nn.LayerNorm(inp)] if layer_norm else []
         dims = (inp, *hidden)
         for a, b in zip(dims[:-1], dims[1:], strict=False):
@@ -75,7 +77,7 @@ def build_initializer(kind: str, n_slots: int, dim: int) -> nn.Module:
         return RandomInit(n_slots, dim)
     if kind == "learned":
         return LearnedInit(n_slots, dim)
-    raise ValueError(f"unknown slot init {kind!r}; known: learned, random")
+    raise InputError(f"unknown slot init {kind!r}; known: learned, random")
 
 
 class SlotAttention(nn.Module):
@@ -105,7 +107,7 @@ class SlotAttention(nn.Module):
     ) -> None:
         super().__init__()
         if iters < 1:
-            raise ValueError(f"iters must be >= 1, got {iters}")
+            raise InputError(f"iters must be >= 1, got {iters}")
         kvq_dim = kvq_dim or slot_dim
         self.to_q = nn.Linear(slot_dim, kvq_dim, bias=False)
         self.to_k = nn.Linear(inp_dim, kvq_dim, bias=False)

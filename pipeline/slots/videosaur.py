@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pipeline.errors import InputError
 from pipeline.slots.dinosaur import InputMLP, MLPDecoder, normalize_features
 from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
 
@@ -32,7 +33,7 @@ class Attention(nn.Module):
     ) -> None:
         super().__init__()
         if dim % heads:
-            raise ValueError(f"dim {dim} must divide by heads {heads}")
+            raise InputError(f"dim {dim} must divide by heads {heads}")
         self.heads, self.head_dim = heads, dim // heads
         self.q = nn.Linear(dim, dim)
         self.kv = nn.Linear(kv_dim or dim, 2 * dim)
@@ -129,7 +130,7 @@ class SlotMixerDecoder(nn.Module):
         self.renderer = MLP(slot_dim, dims[-1], dims[:-1])
         self.output_transform = nn.Linear(dims[-1], out_dim)
         if embed_dim != slot_dim:
-            raise ValueError(
+            raise InputError(
                 f"pos_embed 'add' needs embed_dim == slot_dim, got {embed_dim}, {slot_dim}"
             )
 
@@ -230,7 +231,7 @@ class Videosaur(nn.Module):
                 renderer_dims,
             )
         else:
-            raise ValueError(f"unknown VIDEOSAUR decoder {decoder!r}; known: mlp, slotmixer")
+            raise InputError(f"unknown VIDEOSAUR decoder {decoder!r}; known: mlp, slotmixer")
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
         self.patch_norm = patch_norm

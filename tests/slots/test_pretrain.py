@@ -9,7 +9,7 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from pipeline.slots.cli import app
+from pipeline.cli import app
 
 SECTION = {
     "image_size": 64,
@@ -32,6 +32,7 @@ def test_pretrain_writes_every_output(tiny_store, tmp_path, model):
     result = CliRunner().invoke(
         app,
         [
+            "pretrain",
             "--name",
             "tiny",
             "--params",
@@ -88,7 +89,7 @@ def test_videosaur_image_phase_trains_on_frames_then_clips(tiny_store, tmp_path)
 def test_unknown_section_is_a_clear_error(tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"pretrain": {"a": {}}}))
-    result = CliRunner().invoke(app, ["--name", "b", "--params", str(params)])
+    result = CliRunner().invoke(app, ["pretrain", "--name", "b", "--params", str(params)])
     assert result.exit_code == 2 and "no pretrain.b section" in result.output
 
 

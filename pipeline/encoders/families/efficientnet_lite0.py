@@ -18,6 +18,7 @@ from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.preprocess import Preprocess
 from pipeline.encoders.torch_encoder import TorchEncoder
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
+from pipeline.errors import InputError
 
 DEFAULT_SIZE = 224
 CROP_FRACTION = 0.875
@@ -42,11 +43,11 @@ def load_lite0(model: nn.Module, path: str) -> None:
     source = torch.load(path, map_location="cpu", weights_only=True)
     target = model.state_dict()
     if len(source) != len(target):
-        raise ValueError(f"{path}: {len(source)} tensors, the model has {len(target)}")
+        raise InputError(f"{path}: {len(source)} tensors, the model has {len(target)}")
     mapped = {}
     for (src_key, value), (dst_key, slot) in zip(source.items(), target.items()):
         if value.shape != slot.shape:
-            raise ValueError(
+            raise InputError(
                 f"{path}: {src_key} {tuple(value.shape)} does not fit {dst_key} {tuple(slot.shape)}"
             )
         mapped[dst_key] = value

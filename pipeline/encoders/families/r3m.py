@@ -13,6 +13,7 @@ from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.families.resnet import PREPROCESS, Pool, ResNetTrunk, resnet50_trunk
 from pipeline.encoders.torch_encoder import TorchEncoder
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
+from pipeline.errors import InputError
 
 SOURCE = WeightSource(
     label="R3M ResNet-50",
@@ -28,10 +29,10 @@ def r3m_state_dict(path: str) -> dict[str, torch.Tensor]:
     """The convnet's state dict (torchvision key names) out of an R3M checkpoint."""
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     if "r3m" not in ckpt:
-        raise ValueError(f"{path} is not an R3M checkpoint (no 'r3m' key; has {sorted(ckpt)[:5]})")
+        raise InputError(f"{path} is not an R3M checkpoint (no 'r3m' key; has {sorted(ckpt)[:5]})")
     convnet = {k[len(PREFIX) :]: v for k, v in ckpt["r3m"].items() if k.startswith(PREFIX)}
     if not convnet:
-        raise ValueError(f"{path}: no '{PREFIX}*' keys in ckpt['r3m']")
+        raise InputError(f"{path}: no '{PREFIX}*' keys in ckpt['r3m']")
     fc = {k for k in convnet if k.startswith("fc.")}
     return {k: v for k, v in convnet.items() if k not in fc}
 

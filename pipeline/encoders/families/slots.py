@@ -29,6 +29,7 @@ from torch import nn
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.torch_encoder import freeze
+from pipeline.errors import InputError, UnknownNameError
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
@@ -170,7 +171,7 @@ class OracleSlots(SlotEncoder):
 
     def __init__(self, backbone: Any, n_slots: int, geometry: bool = True) -> None:
         if n_slots < 2:
-            raise ValueError(f"oracle slots need at least 2 slots (robot, table), got {n_slots}")
+            raise InputError(f"oracle slots need at least 2 slots (robot, table), got {n_slots}")
         self.ids = [2, 1, *range(3, n_slots + 1)]  # robot, table, then objects and distractors
         super().__init__(
             "oracle_slots",
@@ -189,11 +190,11 @@ class OracleSlots(SlotEncoder):
         from pipeline.slots.data import entity_fractions, seg_to_input
 
         if seg is None:
-            raise ValueError(
+            raise InputError(
                 "oracle_slots needs the segmentation map (render the demos with segmentation: true)"
             )
         if len(seg) != len(features):
-            raise ValueError(f"{len(features)} frames but {len(seg)} segmentation maps")
+            raise InputError(f"{len(features)} frames but {len(seg)} segmentation maps")
         fractions = entity_fractions(
             seg_to_input(seg, self.backbone.preprocess), self.ids, self.backbone.grid
         )
@@ -216,7 +217,7 @@ class LearnedSlots(SlotEncoder):
         geometry: bool = True,
     ) -> None:
         if masks not in ("decoder", "grouping"):
-            raise ValueError(f"masks must be 'decoder' or 'grouping', got {masks!r}")
+            raise InputError(f"masks must be 'decoder' or 'grouping', got {masks!r}")
         slot_dim = model.initializer.dim
         super().__init__(
             name,
@@ -245,7 +246,7 @@ class LearnedSlots(SlotEncoder):
             out = self.model.group(features, generator=self._generator.manual_seed(0))
         else:
             if self._state is not None and len(self._state) != len(features):
-                raise ValueError(
+                raise InputError(
                     f"{len(self._state)} streams are running, got {len(features)} frames; call reset"
                 )
             out = self.model.step(features, self._state, self._generator)
@@ -259,7 +260,7 @@ class LearnedSlots(SlotEncoder):
 def _geometry(options: EncoderOptions) -> bool:
     value = options.extra.get("geometry", True)
     if not isinstance(value, bool):
-        raise ValueError(f"extra.geometry must be true or false, got {value!r}")
+        raise InputError(f"extra.geometry must be true or false, got {value!r}")
     return value
 
 
@@ -298,7 +299,7 @@ def oracle_slots(options: EncoderOptions) -> OracleSlots:
 def _checkpoint_folder(options: EncoderOptions) -> Path:
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
-        raise ValueError(
+        raise InputError(
             "a trained slot model needs extra: {checkpoint: <folder of manirep pretrain>}"
         )
     path = Path(path).expanduser()
@@ -335,7 +336,7 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
     folder = _checkpoint_folder(options)
     model, cfg, meta = load_checkpoint(folder)
     if cfg.model != ("videosaur" if video else "dinosaur"):
-        raise ValueError(f"{folder} holds a {cfg.model} model, not {name}")
+        raise InputError(f"{folder} holds a {cfg.model} model, not {name}")
     want = meta["backbone"]
     backbone = build_backbone(
         want["name"],
@@ -344,7 +345,7 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         options.extra.get("backbone_weights"),
     )
     if backbone.weights_sha256 != want["weights_sha256"]:
-        raise ValueError(
+        raise InputError(
             f"{folder} was trained on backbone weights {want['weights_sha256'][:12]}, "
             f"these are {backbone.weights_sha256[:12]}"
         )
@@ -397,7 +398,7 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         )
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
-        raise ValueError(
+        raise InputError(
             f"{name} needs the released .ckpt (extra.checkpoint); fetch it from the Hugging Face "
             "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)"
         )
@@ -408,9 +409,9 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
     if vit_state:
         result = backbone.network.vit.load_state_dict(vit_state, strict=False)
         if result.missing_keys:
-            raise KeyError(f"{path}: backbone weights lack {result.missing_keys[:5]}...")
+            raise UnknownNameError(f"{path}: backbone weights lack {result.missing_keys[:5]}...")
     if model.n_patches != backbone.grid[0] * backbone.grid[1]:
-        raise ValueError(
+        raise InputError(
             f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
             f"{backbone.grid[0] * backbone.grid[1]}"
         )

@@ -16,6 +16,7 @@ from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.preprocess import Preprocess
 from pipeline.encoders.torch_encoder import TorchEncoder
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
+from pipeline.errors import InputError
 
 HF_REPO = "theaiinstitute/theia-base-patch16-224-cdiv"
 SOURCE = WeightSource(
@@ -41,7 +42,7 @@ def backbone_state(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The backbone's tensors of a Theia checkpoint, with their prefix removed."""
     anchors = [k for k in tensors if k.endswith(ANCHOR)]
     if len(anchors) != 1:
-        raise ValueError(
+        raise InputError(
             f"expected one '*{ANCHOR}' tensor in the Theia checkpoint, found {anchors}"
         )
     prefix = anchors[0][: -len(ANCHOR)]

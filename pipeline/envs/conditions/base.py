@@ -16,6 +16,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.errors import InputError
 from pipeline.registry import Registry
 
 PoolName = Literal["train", "eval"]
@@ -46,7 +47,7 @@ CONDITIONS: Registry[Condition] = Registry("condition")
 def check_pool(pool: str) -> None:
     """An unknown pool name is an error listing the allowed ones."""
     if pool not in POOLS:
-        raise ValueError(f"unknown condition pool {pool!r}; allowed: {list(POOLS)}")
+        raise InputError(f"unknown condition pool {pool!r}; allowed: {list(POOLS)}")
 
 
 def condition_rng(*words: str | int) -> np.random.Generator:

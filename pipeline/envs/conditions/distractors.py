@@ -21,6 +21,7 @@ import numpy as np
 from pipeline.envs.conditions.base import PoolName, condition_rng, draw_rng, pick, uniform
 from pipeline.envs.conditions.placement import read_layout, sample_spots
 from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.errors import InputError
 
 PREFIX = "distractor_"
 SHAPES = {
@@ -44,9 +45,9 @@ class Distractor:
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:
-            raise ValueError(f"unknown distractor shape {self.shape!r}; known: {list(SHAPES)}")
+            raise InputError(f"unknown distractor shape {self.shape!r}; known: {list(SHAPES)}")
         if self.radius <= 0 or self.half_height <= 0:
-            raise ValueError(
+            raise InputError(
                 f"distractor sizes must be positive, got {self.radius}, {self.half_height}"
             )
 
@@ -70,7 +71,7 @@ class DistractorPool:
     def __post_init__(self) -> None:
         unknown = [s for s in self.shapes if s not in SHAPES]
         if unknown or not self.shapes or not self.palette:
-            raise ValueError(f"a pool needs known shapes {list(SHAPES)} and colours, got {self}")
+            raise InputError(f"a pool needs known shapes {list(SHAPES)} and colours, got {self}")
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ class Level:
 
     def __post_init__(self) -> None:
         if not 1 <= self.count[0] <= self.count[1]:
-            raise ValueError(f"distractor count {self.count} must satisfy 1 <= low <= high")
+            raise InputError(f"distractor count {self.count} must satisfy 1 <= low <= high")
 
 
 LEVELS: dict[str, Level] = {

@@ -18,6 +18,7 @@ import numpy as np
 
 from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
 from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.errors import InputError
 
 KINDS: tuple[str, ...] = ("brighter", "darker", "tinted", "cast-left", "cast-right")
 TABLE_CENTRE = np.array([0.0, 0.6, 0.0])
@@ -62,7 +63,7 @@ class LightingPool:
         for name in ("brighter", "darker", "tint_saturation", "cast_elevation_deg", "cast_diffuse"):
             low, high = getattr(self, name)
             if not low <= high:
-                raise ValueError(f"lighting pool {name}=({low}, {high}) must have low <= high")
+                raise InputError(f"lighting pool {name}=({low}, {high}) must have low <= high")
 
 
 TRAIN = LightingPool(

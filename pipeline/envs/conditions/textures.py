@@ -14,6 +14,7 @@ import numpy as np
 
 from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
 from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.errors import InputError
 
 RGB = tuple[float, float, float]
 BUILTINS = {
@@ -43,9 +44,9 @@ class Surface:
 
     def __post_init__(self) -> None:
         if self.pattern not in BUILTINS:
-            raise ValueError(f"unknown texture pattern {self.pattern!r}; known: {list(BUILTINS)}")
+            raise InputError(f"unknown texture pattern {self.pattern!r}; known: {list(BUILTINS)}")
         if self.mark not in MARKS:
-            raise ValueError(f"unknown texture mark {self.mark!r}; known: {list(MARKS)}")
+            raise InputError(f"unknown texture mark {self.mark!r}; known: {list(MARKS)}")
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class TexturePool:
 
     def __post_init__(self) -> None:
         if len(self.palette) < 2:
-            raise ValueError(f"a texture palette needs at least 2 colours, got {len(self.palette)}")
+            raise InputError(f"a texture palette needs at least 2 colours, got {len(self.palette)}")
 
 
 TRAIN = TexturePool(
@@ -135,7 +136,7 @@ def retexture(spec: mujoco.MjSpec, value: TextureValue) -> None:
     floor = add_surface(spec, "condition_floor", value.floor)
     table_geoms = [g for g in spec.body("tablelink").geoms if g.material == TABLE_MATERIAL]
     if not table_geoms:
-        raise ValueError(f"body 'tablelink' has no geom with material {TABLE_MATERIAL!r}")
+        raise InputError(f"body 'tablelink' has no geom with material {TABLE_MATERIAL!r}")
     for geom in table_geoms:
         geom.material = table
     spec.geom("floor").material = floor
