@@ -368,6 +368,28 @@ def info(store: Annotated[Path, typer.Argument(help="A demo store.")]) -> None:
 
 @app.command()
 @clear_errors
+def verify(
+    stores: Annotated[list[Path], typer.Argument(help="Demo or feature stores to check.")],
+    progress: ProgressOption = True,
+) -> None:
+    """Read every chunk of each store and check its checksum; name what is damaged (exit 2)."""
+    from pipeline.errors import StoreIntegrityError
+    from pipeline.integrity import verify_store
+    from pipeline.storage import read_any_attrs
+
+    damaged = []
+    for store in stores:
+        read_any_attrs(store)
+        report = verify_store(store, progress)
+        damaged += report.damaged
+        verdict = "ok" if report.ok else f"{len(report.damaged)} damaged range(s)"
+        typer.echo(f"{store}: {report.arrays} arrays, {report.chunks} chunks checked: {verdict}")
+    if damaged:
+        raise StoreIntegrityError("\n".join(damaged))
+
+
+@app.command()
+@clear_errors
 def tasks(suite: Annotated[str, typer.Option(help="A registered suite.")] = "metaworld") -> None:
     """List the tasks and cameras of a suite."""
     from pipeline.envs import SUITES

@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, ZstdCodec
+from zarr.codecs import BloscCodec, Crc32cCodec, ZstdCodec
 
 from pipeline.errors import InputError, OutputExistsError, StoreError
 
 ATTRS_KEY = "manirep"
 CHUNK_KEYS = {"name": "default", "separator": "."}
+CHECKSUM = Crc32cCodec()  # after each chunk's bytes; zarr checks it on every read
 
 
 def compressor(name: str) -> Any:
@@ -56,7 +57,8 @@ def create_time_array(
         dtype=dtype,
         chunks=(chunk_frames, *frame_shape),
         shards=(shard_frames, *frame_shape),
-        compressors=[codec_obj] if codec_obj is not None else None,
+        # every chunk's bytes end with their crc32c, checked on every read
+        compressors=[c for c in (codec_obj, CHECKSUM) if c is not None],
         chunk_key_encoding=CHUNK_KEYS,
         fill_value=0,
     )
@@ -66,7 +68,8 @@ def append(array: zarr.Array, values: np.ndarray) -> None:
     """Append `values` (T, *frame_shape) along time."""
     start = array.shape[0]
     array.resize((start + len(values), *array.shape[1:]))
-    array[start:] = values
+    # chunks of fill values are written too, so that a missing shard file is always damage
+    array.with_config({"write_empty_chunks": True})[start:] = values
 
 
 def truncate(array: zarr.Array, length: int) -> None:
@@ -103,6 +106,16 @@ def read_attrs(path: Path, schema: str) -> dict[str, Any]:
         raise StoreError(
             f"{path} is half-written (not marked complete); rerun the stage that makes it"
         )
+    return attrs
+
+
+def read_any_attrs(path: Path) -> dict[str, Any]:
+    """The attributes of a complete store of any schema (for tools that read every kind)."""
+    if not (Path(path) / "zarr.json").is_file():
+        raise StoreError(f"{path} is not a store (no zarr.json); was it produced by manirep?")
+    attrs = dict(zarr.open_group(path, mode="r").attrs.get(ATTRS_KEY, {}))
+    if not attrs.get("complete", False):
+        raise StoreError(f"{path} is half-written or not a manirep store (not marked complete)")
     return attrs
 
 

@@ -16,6 +16,7 @@ from pipeline import storage
 from pipeline.demos.schema import SCHEMA
 from pipeline.demos.windows import WindowSampler
 from pipeline.errors import UnknownNameError
+from pipeline.integrity import CheckedArray, StoreContext, check_shards_present
 
 
 class DemoStore:
@@ -38,6 +39,8 @@ class DemoStore:
             if have != want:
                 raise storage.StoreError(f"{self.path}: {key} is {have!r}, expected {want!r}")
         self._group = zarr.open_group(self.path, mode="r")
+        self._context = StoreContext.open(self.path, self.attrs)
+        check_shards_present(self.path, self.array_names(), self._context)
         table = pq.read_table(self.path / "episodes.parquet")
         self.episodes: dict[str, np.ndarray] = {
             name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names
@@ -64,10 +67,10 @@ class DemoStore:
     def n_frames(self) -> int:
         return int(self.attrs["frames"])
 
-    def array(self, name: str) -> zarr.Array:
-        """The (T, ...) Zarr array `name` (e.g. 'frames/corner2', 'action')."""
+    def array(self, name: str) -> CheckedArray:
+        """The (T, ...) array `name` (e.g. 'frames/corner2', 'action'); reads check checksums."""
         try:
-            return self._group[name]
+            return CheckedArray(self._group[name], name, self._context)
         except KeyError:
             raise UnknownNameError(
                 f"{self.path} has no array {name!r}; it has {self.array_names()}"

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import pyarrow as pa
 
-SCHEMA = "manirep.demos/1"
+SCHEMA = "manirep.demos/2"  # /2: every chunk carries a crc32c
 
 EPISODE_COLUMNS = pa.schema(
     [

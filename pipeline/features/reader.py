@@ -16,6 +16,7 @@ from pipeline import storage
 from pipeline.demos.windows import WindowSampler
 from pipeline.errors import UnknownNameError
 from pipeline.features.schema import SCHEMA
+from pipeline.integrity import CheckedArray, StoreContext, check_shards_present
 
 ENCODER_KEYS = ("name", "kind", "token_shape", "weights_sha256")
 
@@ -59,6 +60,8 @@ class FeatureStore:
                 f"not from the expected {expect_source[:12]}; re-run the encode stage"
             )
         self._group = zarr.open_group(self.path, mode="r")
+        self._context = StoreContext.open(self.path, self.attrs)
+        check_shards_present(self.path, list(self.attrs["arrays"]), self._context)
         table = pq.read_table(self.path / "episodes.parquet")
         self.episodes = {
             n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names
@@ -85,13 +88,14 @@ class FeatureStore:
     def n_frames(self) -> int:
         return int(self.attrs["frames"])
 
-    def tokens(self, camera: str) -> zarr.Array:
-        """The (T, N, D) float16 tokens of `camera`."""
+    def tokens(self, camera: str) -> CheckedArray:
+        """The (T, N, D) float16 tokens of `camera`; reads check checksums."""
         if camera not in self.cameras:
             raise UnknownNameError(
                 f"{self.path} has no camera {camera!r}; it has {list(self.cameras)}"
             )
-        return self._group[f"tokens/{camera}"]
+        name = f"tokens/{camera}"
+        return CheckedArray(self._group[name], name, self._context)
 
     def load(self) -> np.ndarray:
         """All views in RAM: (T, V, N, D) float16."""

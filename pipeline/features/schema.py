@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pipeline.demos.schema import ArraySpec
 
-SCHEMA = "manirep.features/1"
+SCHEMA = "manirep.features/2"  # /2: every chunk carries a crc32c
 
 
 def feature_arrays(

@@ -27,6 +27,7 @@ from torch import nn
 
 from pipeline.encoders.preprocess import Preprocess
 from pipeline.errors import InputError, UnknownNameError
+from pipeline.integrity import has_checksums, load_checked_npy, write_npy_checksums
 from pipeline.slots.augment import CropViews, crop
 
 
@@ -220,7 +221,12 @@ def written_atomically(npy: Path, shape: tuple[int, ...]) -> Iterator[np.ndarray
     yield out
     out.flush()
     del out
+    write_npy_checksums(part, npy)
     part.rename(npy)
+
+
+def _rebuild(npy: Path) -> str:
+    return f"delete {npy} (a cache) and rerun: the next run rebuilds it"
 
 
 def remove_stale_parts(npy: Path) -> None:
@@ -294,9 +300,9 @@ class FeatureCache:
     ) -> FeatureCache:
         key = cls.key(sources, backbone)
         npy, meta_path = folder / f"{key}.npy", folder / f"{key}.json"
-        if npy.is_file() and meta_path.is_file():
+        if npy.is_file() and meta_path.is_file() and has_checksums(npy):
             meta = json.loads(meta_path.read_text())
-            return cls(np.load(npy, mmap_mode="r"), meta["offsets"], meta)
+            return cls(load_checked_npy(npy, _rebuild(npy)), meta["offsets"], meta)
         from tqdm.auto import tqdm
 
         folder.mkdir(parents=True, exist_ok=True)
@@ -320,7 +326,7 @@ class FeatureCache:
             "backbone": backbone.describe(),
         }
         meta_path.write_text(json.dumps(meta, indent=2))
-        return cls(np.load(npy, mmap_mode="r"), offsets, json.loads(meta_path.read_text()))
+        return cls(load_checked_npy(npy, _rebuild(npy)), offsets, json.loads(meta_path.read_text()))
 
     @classmethod
     def _build_views(
@@ -337,8 +343,8 @@ class FeatureCache:
 
         digest = hashlib.sha256(json.dumps(crops.describe(), sort_keys=True).encode()).hexdigest()
         npy = folder / f"{cls.key(sources, backbone)}-views-{digest[:12]}.npy"
-        if npy.is_file():
-            return np.load(npy, mmap_mode="r")
+        if npy.is_file() and has_checksums(npy):
+            return load_checked_npy(npy, _rebuild(npy))
         total = sum(int(s.lengths.sum()) for s in sources)
         n_patches = backbone.grid[0] * backbone.grid[1]
         bar = tqdm(total=total * crops.count, unit="frame", desc="cache crop views",
@@ -359,7 +365,7 @@ class FeatureCache:
                         bar.update((part.stop - part.start) * crops.count)
                 at += int(source.lengths.sum())
         bar.close()
-        return np.load(npy, mmap_mode="r")
+        return load_checked_npy(npy, _rebuild(npy))
 
     def channel_stats(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-channel mean and std over the given frames (training frames only)."""

@@ -27,7 +27,9 @@ def test_store_layout_and_provenance(dense_store, tiny_store):
     assert features.kind == "dense" and features.token_shape == (16, 112)
     assert features.n_frames == demos.n_frames and features.cameras == demos.cameras
     assert features.source == demos.fingerprint
-    assert features.encoder["weights_sha256"].startswith("57934424")
+    assert features.encoder["weights_sha256"] == (
+        "579344248a93e23026e6b78f1f6faf0bc1d282386f6c881cdbaacd49cabf77db"
+    )
     assert features.encoder["preprocessing"]["mean"] == [0.5, 0.5, 0.5]
     assert features.tokens("corner2").dtype == np.float16
     assert features.load().shape == (demos.n_frames, 2, 16, 112)
@@ -59,7 +61,7 @@ def test_reader_refuses_another_encoder(dense_store):
 
 
 def test_demo_store_of_the_wrong_schema_is_refused(dense_store):
-    with pytest.raises(StoreError, match="schema 'manirep.features/1'"):
+    with pytest.raises(StoreError, match="schema 'manirep.features/2'"):
         DemoStore(dense_store)
 
 
@@ -103,3 +105,22 @@ def test_global_store_has_one_token(tiny_store, tmp_path):
     encoder = build_encoder("efficientnet_lite0", options)
     encode_store(DemoStore(tiny_store), encoder, options, tmp_path / "g.zarr", progress=False)
     assert FeatureStore(tmp_path / "g.zarr").load().shape[2:] == (1, 1280)
+
+
+def test_flipped_byte_in_a_feature_store_is_named_on_load(dense_store, tmp_path):
+    import shutil
+
+    from pipeline.errors import StoreIntegrityError
+
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(dense_store, copy)
+    first_shard = sorted((copy / "tokens/corner2").glob("c.*"))[0]
+    data = bytearray(first_shard.read_bytes())
+    data[len(data) // 3] ^= 0x01
+    first_shard.write_bytes(bytes(data))
+    with pytest.raises(StoreIntegrityError, match="'tokens/corner2' is damaged in frames 0-"):
+        FeatureStore(copy).load()
+    with pytest.raises(
+        StoreIntegrityError, match="manirep encode --encoder efficientnet_lite0_dense"
+    ):
+        FeatureStore(copy).load()
