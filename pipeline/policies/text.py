@@ -18,7 +18,7 @@ from pipeline.encoders.weights import sha256_file
 from pipeline.errors import InputError, MissingInputError
 
 MINILM = "all-MiniLM-L6-v2"
-MINILM_SHA256_PREFIX = "53aa5117"
+MINILM_SHA256 = "53aa51172d142c89d9012cce15ae4d6cc0ca6895895114379cacb4fab128d9db"
 
 
 def minilm_folder() -> Path:
@@ -31,9 +31,9 @@ def minilm_folder() -> Path:
         ) from error
     folder = Path(get_model_path())
     digest = sha256_file(folder / "model.safetensors")
-    if not digest.startswith(MINILM_SHA256_PREFIX):
+    if digest != MINILM_SHA256:
         raise InputError(
-            f"{folder}/model.safetensors has sha256 {digest[:12]}..., expected {MINILM_SHA256_PREFIX}..."
+            f"{folder}/model.safetensors has sha256 {digest}, expected {MINILM_SHA256}"
         )
     return folder
 

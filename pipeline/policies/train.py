@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from pipeline.encoders.safe_load import load_checkpoint_file, plain_state
 from pipeline.errors import OutputExistsError, RunFailed
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
@@ -183,7 +184,9 @@ def _save_last(
 ) -> None:
     bundle.meta["step"] = step
     save_checkpoint(out / "last", bundle)
-    torch.save({"optimizer": optim.state_dict(), "step": step}, out / "last" / "optimizer.pt")
+    # tensors, numbers and plain containers only: it loads with weights_only=True, no allow-list
+    state = plain_state({"optimizer": optim.state_dict(), "step": step})
+    torch.save(state, out / "last" / "optimizer.pt")
     with open(out / "log.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss"])
         writer.writeheader()
@@ -200,7 +203,7 @@ def _resume(
     if meta.get("request") != request:
         return 0, []
     model.load_state_dict(load_checkpoint(last).model.state_dict())
-    state = torch.load(last / "optimizer.pt", weights_only=False)
+    state = load_checkpoint_file(last / "optimizer.pt")
     optim.load_state_dict(state["optimizer"])
     return int(state["step"]), _read_log(out / "log.csv")[: int(state["step"])]
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import torch
 
+from pipeline.encoders.safe_load import load_checkpoint_file
 from pipeline.errors import UnknownNameError
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.videosaur import Videosaur
@@ -35,8 +36,12 @@ BACKBONE = re.compile(r"^encoder\.(module\.)?backbone\.model\.")
 
 
 def read_lightning_state(path: str | Path) -> dict[str, torch.Tensor]:
-    """The tensors of a Lightning checkpoint (or of a plain state dict file)."""
-    ckpt = torch.load(str(path), map_location="cpu", weights_only=False)
+    """The tensors of a Lightning checkpoint (or of a plain state dict file).
+
+    Read with `weights_only=True` and no extra classes: the released checkpoints hold tensors,
+    numbers, strings and plain containers only (their modules save no hyper-parameters).
+    """
+    ckpt = load_checkpoint_file(path)
     state = ckpt.get("state_dict", ckpt) if isinstance(ckpt, dict) else ckpt
     return {k: v for k, v in state.items() if isinstance(v, torch.Tensor)}
 

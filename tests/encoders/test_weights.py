@@ -151,7 +151,7 @@ def test_lite0_real_weights_classify_real_photos():
     from pipeline.encoders.families.efficientnet_lite0 import lite0_backbone, lite0_preprocess
 
     model, sha = lite0_backbone(EncoderOptions())
-    assert sha.startswith("57934424")
+    assert sha == "579344248a93e23026e6b78f1f6faf0bc1d282386f6c881cdbaacd49cabf77db"
     model.eval()
     preprocess = lite0_preprocess(224)
 

@@ -11,6 +11,7 @@ import torch
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.families.resnet import PREPROCESS, Pool, ResNetTrunk, resnet50_trunk
+from pipeline.encoders.safe_load import load_checkpoint_file
 from pipeline.encoders.torch_encoder import TorchEncoder
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
 from pipeline.errors import InputError
@@ -27,7 +28,7 @@ PREFIX = "module.convnet."
 
 def r3m_state_dict(path: str) -> dict[str, torch.Tensor]:
     """The convnet's state dict (torchvision key names) out of an R3M checkpoint."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    ckpt = load_checkpoint_file(path)  # {"r3m": state dict[, "global_step": int]}
     if "r3m" not in ckpt:
         raise InputError(f"{path} is not an R3M checkpoint (no 'r3m' key; has {sorted(ckpt)[:5]})")
     convnet = {k[len(PREFIX) :]: v for k, v in ckpt["r3m"].items() if k.startswith(PREFIX)}

@@ -12,6 +12,7 @@ from torch import nn
 from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.families.dinov2 import Tokens
 from pipeline.encoders.preprocess import Preprocess
+from pipeline.encoders.safe_load import MAE_ALLOW, load_checkpoint_file
 from pipeline.encoders.torch_encoder import TorchEncoder
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
 
@@ -24,6 +25,13 @@ SOURCE = WeightSource(
     fetch=f"python -c \"import torch.hub; torch.hub.load_state_dict_from_url('{URL}')\"",
 )
 PREPROCESS = Preprocess(resize=224, crop=224, interpolation="bicubic")
+
+
+def vc1_state_dict(path: str) -> dict[str, torch.Tensor]:
+    """The ViT's tensors out of a VC-1 file: `ckpt['model']` of an MAE training checkpoint
+    (which may also hold its optimizer state and argparse `args`), or a bare state dict."""
+    ckpt = load_checkpoint_file(path, allow=MAE_ALLOW)
+    return ckpt.get("model", ckpt)
 
 
 def vc1_vit(state_dict: dict | None) -> nn.Module:
@@ -46,8 +54,7 @@ def vc1_base(options: EncoderOptions) -> TorchEncoder:
         vit, sha = vc1_vit(None), "random-init"
     else:
         path = resolve_weights(SOURCE, options.weights)
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-        vit, sha = vc1_vit(ckpt.get("model", ckpt)), sha256_file(path)
+        vit, sha = vc1_vit(vc1_state_dict(str(path))), sha256_file(path)
     return TorchEncoder(
         "vc1_base", "global", (1, 768), Tokens(vit, cls=True), PREPROCESS, sha, options.dtype
     )
