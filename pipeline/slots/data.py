@@ -80,7 +80,8 @@ class LeRobotSource:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         root = Path(root)
-        self.dataset = LeRobotDataset(root.name, root=root, return_uint8=True)
+        # PyAV decodes video with the FFmpeg it bundles: no system FFmpeg libraries needed
+        self.dataset = LeRobotDataset(root.name, root=root, return_uint8=True, video_backend="pyav")
         keys = [k for k, f in self.dataset.features.items() if f.get("dtype") in ("image", "video")]
         self.key = key or (keys[0] if keys else "")
         if self.key not in keys:

@@ -13,6 +13,8 @@ import pipeline.encoders.families  # noqa: F401
 from pipeline.encoders.base import EncoderOptions, build_encoder
 from pipeline.encoders.weights import WeightsNotFound, WeightSource, resolve_weights, sha256_file
 
+LITE0_SHA256 = "579344248a93e23026e6b78f1f6faf0bc1d282386f6c881cdbaacd49cabf77db"
+
 FRAMES = np.random.default_rng(1).integers(0, 255, (1, 64, 64, 3), dtype=np.uint8)
 
 
@@ -138,29 +140,36 @@ def test_explicit_path_that_does_not_exist(caches):
         build_encoder("efficientnet_lite0", EncoderOptions(weights=str(caches / "nope.pth")))
 
 
-DARKNET = Path("/usr/share/darknet/data")
+def test_lite0_real_weights_classify_a_real_photo():
+    """EfficientNet-Lite0's real ImageNet weights (from PyPI) name what is in a real photo.
 
-
-@pytest.mark.skipif(
-    not (DARKNET / "dog.jpg").is_file(), reason="Debian package darknet not installed"
-)
-def test_lite0_real_weights_classify_real_photos():
-    """EfficientNet-Lite0's real ImageNet weights (from PyPI) name what is in real photos."""
+    The photo is matplotlib's sample `grace_hopper.jpg` (a US Navy portrait, public domain), which
+    ships in every matplotlib wheel; scrambling its pixels must take the prediction away.
+    """
+    import matplotlib.cbook
     from PIL import Image
 
     from pipeline.encoders.families.efficientnet_lite0 import lite0_backbone, lite0_preprocess
 
     model, sha = lite0_backbone(EncoderOptions())
-    assert sha == "579344248a93e23026e6b78f1f6faf0bc1d282386f6c881cdbaacd49cabf77db"
+    assert sha == LITE0_SHA256
     model.eval()
     preprocess = lite0_preprocess(224)
+    with Image.open(matplotlib.cbook.get_sample_data("grace_hopper.jpg")) as photo:
+        image = np.asarray(photo.convert("RGB"))
 
-    def top(name: str, k: int) -> list[int]:
-        image = np.asarray(Image.open(DARKNET / f"{name}.jpg").convert("RGB"))
+    def top(pixels: np.ndarray, k: int) -> list[int]:
         with torch.inference_mode():
-            return model(preprocess(image[None]))[0].topk(k).indices.tolist()
+            return model(preprocess(pixels[None]))[0].topk(k).indices.tolist()
 
-    dogs = range(151, 269)  # ImageNet's dog breeds
-    assert top("dog", 1)[0] in dogs
-    assert {21, 22} & set(top("eagle", 3))  # kite (the bird), bald eagle
-    assert top("person", 1)[0] in dogs  # the photo's dog is its most salient object
+    dress = {
+        400,
+        652,
+        667,
+        834,
+        906,
+    }  # academic gown, military uniform, mortarboard, suit, Windsor tie
+    assert 652 in top(image, 3) and len(dress & set(top(image, 5))) >= 3
+    rng = np.random.default_rng(0)
+    scrambled = image.reshape(-1, 3)[rng.permutation(image.shape[0] * image.shape[1])]
+    assert not dress & set(top(scrambled.reshape(image.shape), 5))

@@ -105,8 +105,10 @@ def test_split_holds_out_whole_episodes():
     assert len(held) == 2 and not set(train) & set(held) and len(train) + len(held) == 10
 
 
-def test_lerobot_source_reads_frames_and_episodes(tmp_path):
-    pytest.importorskip("lerobot")
+@pytest.mark.parametrize("storage", ["image", "video"])
+def test_lerobot_source_reads_frames_and_episodes(tmp_path, storage):
+    """Frames come back exactly from images, and within codec error from video (decoded by PyAV,
+    with no system FFmpeg)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from pipeline.slots.data import LeRobotSource
@@ -114,20 +116,25 @@ def test_lerobot_source_reads_frames_and_episodes(tmp_path):
     root = tmp_path / "lr_tiny"
     features = {
         "observation.images.cam": {
-            "dtype": "image",
-            "shape": (16, 20, 3),
+            "dtype": storage,
+            "shape": (64, 64, 3),
             "names": ["height", "width", "channels"],
         },
         "action": {"dtype": "float32", "shape": (2,), "names": None},
     }
     ds = LeRobotDataset.create(
-        "local/lr_tiny", fps=10, root=root, robot_type="test", use_videos=False, features=features
+        "local/lr_tiny",
+        fps=10,
+        root=root,
+        robot_type="test",
+        use_videos=storage == "video",
+        features=features,
     )
     rng = np.random.default_rng(0)
     written = []
     for length in (4, 3):
         for _ in range(length):
-            frame = rng.integers(0, 255, (16, 20, 3), dtype=np.uint8)
+            frame = np.repeat(rng.integers(0, 255, (1, 64, 3), dtype=np.uint8), 64, axis=0)
             written.append(frame)
             ds.add_frame(
                 {"observation.images.cam": frame, "action": np.zeros(2, np.float32), "task": "t"}
@@ -136,5 +143,7 @@ def test_lerobot_source_reads_frames_and_episodes(tmp_path):
     ds.finalize()
     source = LeRobotSource(root)
     assert list(source.starts) == [0, 4] and list(source.lengths) == [4, 3]
-    np.testing.assert_array_equal(source.frames(slice(2, 6)), np.stack(written[2:6]))
+    got = source.frames(slice(2, 6)).astype(int)
+    error = np.abs(got - np.stack(written[2:6])).mean()
+    assert got.shape == (4, 64, 64, 3) and error <= (0 if storage == "image" else 40)
     assert source.seg(slice(0, 1)) is None

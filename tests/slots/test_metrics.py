@@ -36,7 +36,8 @@ def test_one_slot_everywhere():
 
 
 def test_ari_matches_the_pair_counting_formula():
-    sklearn = pytest.importorskip("sklearn.metrics")
+    import sklearn.metrics as sklearn
+
     rng = np.random.default_rng(0)
     for _ in range(5):
         a, b = rng.integers(0, 4, 50), rng.integers(0, 3, 50)
