@@ -3,12 +3,19 @@
 Writes `<out>/episodes.parquet` (task, condition, seed, success, steps, wall time),
 `<out>/summary.json` (per condition: success per task, mean, bootstrap CI) and
 `<out>/videos/<condition>-<task>-<index>.mp4`. Before rolling out it replays a demonstration's
-seed and checks that the encoder sees the features the policy was trained on.
+seed and checks that the encoder sees the features the policy was trained on. Each finished
+condition's episodes (and videos) are kept in a hidden folder beside `out`, named after a digest
+of what was asked for; a rerun of the same request skips those conditions, and the folder is
+removed once the outputs are written.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import shutil
+import sys
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -18,7 +25,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.config import EvalConfig, Params
+from pipeline.config import EvalConfig, Params, to_mapping
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import FrozenEncoder, build_encoder
 from pipeline.envs.base import RenderSettings
@@ -33,6 +40,7 @@ from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import BLIND, policy_dir
 from pipeline.policies.runner import PolicyRunner
 from pipeline.seeding import seed_for
+from pipeline.storage import digest_json
 
 EXPERT = "expert"
 
@@ -57,7 +65,7 @@ def check_online_features(
         encoder.reset(1)
         worst, start = 0.0, int(demos.episodes["start"][0])
         for t in range(min(frames, int(demos.episodes["length"][0]))):
-            for v, camera in enumerate(demos.cameras):
+            for camera in demos.cameras:
                 seg = obs.seg[camera][None] if encoder.needs_segmentation else None
                 online = encoder.encode(obs.frames[camera][None], seg).astype(np.float16)
                 stored = features.tokens(camera)[start + t]
@@ -78,6 +86,52 @@ def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig) -> list[Job]:
         for t in tasks
         for i in range(cfg.episodes_per_task)
     ]
+
+
+def evaluation_request(
+    params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None
+) -> str:
+    """A digest of everything the rollouts depend on: settings, demos, encoder, policy files."""
+    request: dict[str, Any] = {"evaluate": to_mapping(params.evaluate), "encoder": encoder_name,
+                               "seed": seed, "demos": demos.fingerprint}  # fmt: skip
+    if encoder_name not in (EXPERT, BLIND):
+        request["options"] = to_mapping(params.encoder_options(encoder_name)[1])
+    if encoder_name != EXPERT:
+        folder = policy or policy_dir(params.evaluate.suite, encoder_name, seed) / "policy"
+        request["policy"] = [
+            hashlib.sha256((folder / name).read_bytes()).hexdigest()
+            for name in ("config.json", "model.safetensors")
+            if (folder / name).is_file()
+        ]
+    return digest_json(request)
+
+
+def condition_parts(out: Path, request: str) -> Path:
+    """The folder of finished conditions for `request`; those of other requests are removed."""
+    folder = out.parent / f".{out.name}.partial-{request[:12]}"
+    for stale in out.parent.glob(f".{out.name}.partial-*"):
+        if stale != folder:
+            print(f"evaluate: removing {stale}, made by another request", file=sys.stderr)
+            shutil.rmtree(stale, ignore_errors=True)
+    return folder
+
+
+def save_condition(parts: Path, condition: str, rows: list[dict], timings: dict) -> None:
+    """One finished condition's episode rows, timings in the metadata (temporary name, rename)."""
+    table = pa.Table.from_pylist(rows).replace_schema_metadata({"timings": json.dumps(timings)})
+    parts.mkdir(parents=True, exist_ok=True)
+    tmp = parts / f".{condition}.parquet.tmp"
+    pq.write_table(table, tmp)
+    os.replace(tmp, parts / f"{condition}.parquet")
+
+
+def load_condition(parts: Path, condition: str) -> tuple[list[dict], dict] | None:
+    """(episode rows, timings) of a condition finished by an earlier run, or None."""
+    path = parts / f"{condition}.parquet"
+    if not path.is_file():
+        return None
+    table = pq.read_table(path)
+    return table.to_pylist(), json.loads(table.schema.metadata[b"timings"])
 
 
 def build_actor(
@@ -106,8 +160,8 @@ def build_actor(
     if features is not None:
         worst = check_online_features(encoder, demos, features, params.evaluate.check_frames)
         if worst > 5e-2:
-            raise RunFailed(f"online features differ from the stored ones by {worst:.3g}: the rollout "
-                               "encoder does not see what the encode stage saw")  # fmt: skip
+            raise RunFailed(f"online features differ from the stored ones by {worst:.3g}: the "
+                            "rollout encoder does not see what the encode stage saw")  # fmt: skip
         check = {"online_vs_stored_max_abs": worst}
     return PolicyActor(runner, encoder, demos.cameras), check
 
@@ -138,8 +192,14 @@ def evaluate(
             settings, segmentation=False
         )  # the policy never sees it: skip its render
     instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
+    parts = condition_parts(out, evaluation_request(params, encoder_name, seed, demos, policy))
     rows, timings = [], {}
     for condition in cfg.conditions:
+        finished = load_condition(parts, condition)
+        if finished is not None:
+            rows += finished[0]
+            timings[condition] = finished[1]
+            continue
         hosts = start_hosts(
             cfg.workers, cfg.envs, condition, "train" if condition == "id" else "eval", settings
         )
@@ -156,11 +216,16 @@ def evaluate(
                               "steps": int(sum(e.steps for e in episodes))}  # fmt: skip
         rows += [asdict(e) for e in episodes]
         for episode, clip in videos:
-            write_video(out / "videos" / f"{condition}-{episode.task}-{episode.index}.mp4", clip)
+            write_video(parts / "videos" / f"{condition}-{episode.task}-{episode.index}.mp4", clip)
+        save_condition(parts, condition, [asdict(e) for e in episodes], timings[condition])
     out.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.Table.from_pylist([{**r, "encoder": encoder_name, "policy_seed": seed} for r in rows]),
-                   out / "episodes.parquet")  # fmt: skip
+    for clip in sorted((parts / "videos").glob("*.mp4")):
+        (out / "videos").mkdir(exist_ok=True)
+        os.replace(clip, out / "videos" / clip.name)
+    table = [{**r, "encoder": encoder_name, "policy_seed": seed} for r in rows]
+    pq.write_table(pa.Table.from_pylist(table), out / "episodes.parquet")
     summary = {"encoder": encoder_name, "seed": seed, "conditions": summarize(rows),
                "timings": timings, "check": check}  # fmt: skip
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    shutil.rmtree(parts, ignore_errors=True)
     return summary

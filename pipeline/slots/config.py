@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
+from pipeline.errors import InputError
+
 MODELS = ("dinosaur", "videosaur")
 BACKBONES = ("efficientnet_lite0", "dinov2_vitb14")
 
@@ -32,7 +34,7 @@ class SourceConfig:
 
     def __post_init__(self) -> None:
         if self.weight <= 0:
-            raise ValueError(f"source {self.path!r}: weight must be positive, got {self.weight}")
+            raise InputError(f"source {self.path!r}: weight must be positive, got {self.weight}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +131,9 @@ class PretrainConfig:
     """torch CPU threads for training (the machine is shared); 0 uses every core."""
     log_every: int = 25
     """Steps between loss-curve rows."""
+    checkpoint_every: int = 500
+    """Steps between resume checkpoints (positive): a killed run goes on from the last one, to
+    the same final weights and curves as a run that was never stopped (see resume.py)."""
     score_every: int = 0
     """Steps between held-out FG-ARI / mBO scores of the learned masks in the curve (0: only at the
     end); a multiple of `log_every`. Scoring does not change the training."""
@@ -159,32 +164,33 @@ class PretrainConfig:
             "batch_size",
             "steps",
             "log_every",
+            "checkpoint_every",
             "cache_batch",
         )
         for name in positive:
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
         if self.score_every < 0 or self.score_every % self.log_every:
-            raise ValueError(
+            raise InputError(
                 f"score_every must be 0 or a multiple of log_every ({self.log_every}), "
                 f"got {self.score_every}"
             )
         if self.schedule_steps and self.schedule_steps < self.steps:
-            raise ValueError(
+            raise InputError(
                 f"schedule_steps ({self.schedule_steps}) must be 0 (= steps) "
                 f"or >= steps ({self.steps})"
             )
         if self.crop_views < 0 or not 0.0 < self.crop_min_scale <= 1.0:
-            raise ValueError(
+            raise InputError(
                 f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
                 f"and {self.crop_min_scale}"
             )
         if self.threads < 0:
-            raise ValueError(f"threads must be >= 0 (0: every core), got {self.threads}")
+            raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:
-            raise ValueError(f"holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
+            raise InputError(f"holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
         if self.lr <= 0 or self.sim_temperature <= 0:
-            raise ValueError(
+            raise InputError(
                 f"lr and sim_temperature must be positive, got {self.lr}, {self.sim_temperature}"
             )
         if (
@@ -193,43 +199,43 @@ class PretrainConfig:
             or self.featrec_weight < 0
             or self.warmup_steps < 0
         ):
-            raise ValueError(
+            raise InputError(
                 "weight_decay, grad_clip, featrec_weight and warmup_steps must be >= 0"
             )
         if self.warmup_steps >= self.steps:
-            raise ValueError(
+            raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"
             )
         strides = {"efficientnet_lite0": (8, 16), "dinov2_vitb14": (14,)}[self.backbone]
         if self.feature_stride not in strides:
-            raise ValueError(
+            raise InputError(
                 f"backbone {self.backbone} has feature_stride in {list(strides)}, "
                 f"got {self.feature_stride}"
             )
         if self.model == "dinosaur" and self.decoder == "slotmixer":
-            raise ValueError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
+            raise InputError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
         if self.model == "videosaur" and self.clip_len < 2:
-            raise ValueError(
+            raise InputError(
                 f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"
             )
         in_range = self.warmup_steps < self.image_steps < self.steps - self.warmup_steps
         if self.image_steps and (self.model != "videosaur" or not in_range):
-            raise ValueError(
+            raise InputError(
                 f"image_steps is VIDEOSAUR's image phase; each phase must outlast warmup_steps "
                 f"({self.warmup_steps}) within steps ({self.steps}): got {self.image_steps} "
                 f"for model {self.model!r}"
             )
         if self.clip_lr < 0 or (self.clip_lr and not self.image_steps):
-            raise ValueError(
+            raise InputError(
                 f"clip_lr is the clip phase's rate after an image phase: >= 0 and only with "
                 f"image_steps, got {self.clip_lr} with image_steps {self.image_steps}"
             )
         if self.predictor_norm and self.model != "videosaur":
-            raise ValueError(
+            raise InputError(
                 f"predictor_norm normalises VIDEOSAUR's predictor; model {self.model!r} has none"
             )
         if self.slot_dim % self.predictor_heads:
-            raise ValueError(
+            raise InputError(
                 f"slot_dim ({self.slot_dim}) must divide by "
                 f"predictor_heads ({self.predictor_heads})"
             )

@@ -6,7 +6,9 @@ Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `chec
 metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and grouping masks,
 next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots; each also
 scored with the table as background (`*_no_table`). VIDEOSAUR's masks are scored as its slot
-encoder makes them: streamed over each held-out episode from its first frame.
+encoder makes them: streamed over each held-out episode from its first frame. Training keeps a
+resume checkpoint beside `out` (`.<name>.resume/`, see resume.py) and removes it when the run is
+complete.
 Shape legend: F eval frames, L clip length, N patches, D dim, K slots, S input size.
 """
 
@@ -22,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.errors import InputError
 from pipeline.slots.augment import CropViews
 from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
@@ -37,6 +40,7 @@ from pipeline.slots.data import (
     upsample_masks,
 )
 from pipeline.slots.metrics import entity_scores, hard_labels, random_masks
+from pipeline.slots.resume import ResumeCheckpoint, resume_folder, run_fingerprint
 from pipeline.slots.train import train
 
 GALLERY_ROWS = 6
@@ -46,7 +50,7 @@ def open_sources(cfg: PretrainConfig, demos: Path | None) -> tuple[list[VideoSou
     """The configured mixture, or the one demo store `demos` when `cfg.sources` is empty."""
     if not cfg.sources:
         if demos is None:
-            raise ValueError("pretrain has no sources: list them under `sources:` or pass --demos")
+            raise InputError("pretrain has no sources: list them under `sources:` or pass --demos")
         return [open_source(demos, "demos")], [1.0]
     return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [
         s.weight for s in cfg.sources
@@ -214,6 +218,7 @@ def train_image_then_clips(
     cfg: PretrainConfig,
     progress: bool,
     score: Callable[[torch.nn.Module], dict[str, float]] | None,
+    checkpoint: ResumeCheckpoint | None = None,
 ) -> tuple[list[dict[str, float]], float]:
     """VIDEOSAUR's image phase, then its clips: two runs of `train`, each with a fresh optimiser.
 
@@ -230,10 +235,12 @@ def train_image_then_clips(
     video = dataclasses.replace(
         cfg, steps=cfg.steps - cfg.image_steps, lr=cfg.clip_lr or cfg.lr, image_steps=0, clip_lr=0.0
     )
-    first, image_rate = train(model, frames.sample, image, progress, score)
-    second, clip_rate = train(model, clips.sample, video, progress, score)
+    first, image_rate = train(model, frames.sample, image, progress, score, checkpoint, 0)
+    second, clip_rate = train(model, clips.sample, video, progress, score, checkpoint, 1)
     curve = first + [{**row, "step": row["step"] + image.steps} for row in second]
-    return curve, cfg.steps / (image.steps / image_rate + video.steps / clip_rate)
+    phases = ((image.steps, image_rate), (video.steps, clip_rate))
+    seconds = sum(steps / rate for steps, rate in phases if rate > 0)
+    return curve, cfg.steps / seconds if seconds > 0 else 0.0
 
 
 def pretrain(
@@ -271,16 +278,20 @@ def pretrain(
     sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
     picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     score = held_out_scorer(cfg, cache, backbone, sources, picks) if cfg.score_every else None
+    fingerprint = run_fingerprint(cfg, FeatureCache.key(sources, backbone))
     if cfg.image_steps:
         frames = ClipSampler(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
-        fit = train_image_then_clips(model, frames, sampler, cfg, progress, score)
+        checkpoint = ResumeCheckpoint(resume_folder(out), fingerprint, [frames, sampler])
+        fit = train_image_then_clips(model, frames, sampler, cfg, progress, score, checkpoint)
     else:
-        fit = train(model, sampler.sample, cfg, progress, score)
+        checkpoint = ResumeCheckpoint(resume_folder(out), fingerprint, [sampler])
+        fit = train(model, sampler.sample, cfg, progress, score, checkpoint)
     curve, steps_per_second = fit
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(model, cfg, backbone.describe(), out)
     write_curve(curve, out)
     scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
+    checkpoint.remove()
     last = curve[-1]
     return {
         "model": cfg.model,

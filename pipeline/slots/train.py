@@ -3,7 +3,8 @@
 `model.loss(batch) -> (loss, logs)` is the whole model contract; `sample(batch_size)` yields
 batches (cached features, so a step costs only the slot model). Mask peakedness (`mask_max`:
 the mean over patches of the largest slot weight; 1/K while slots are still symmetric) is logged
-with the loss, which shows when slots split.
+with the loss, which shows when slots split. With a `ResumeCheckpoint` the loop saves its state
+every `checkpoint_every` steps and goes on from a saved one (see resume.py).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from pipeline.slots.config import PretrainConfig
+from pipeline.slots.resume import ResumeCheckpoint
 
 
 def lr_factor(step: int, warmup: int, total: int) -> float:
@@ -31,11 +33,15 @@ def train(
     cfg: PretrainConfig,
     progress: bool = True,
     score: Callable[[nn.Module], dict[str, float]] | None = None,
+    checkpoint: ResumeCheckpoint | None = None,
+    phase: int = 0,
 ) -> tuple[list[dict[str, float]], float]:
-    """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second).
+    """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second of this run).
 
     With `score` and `cfg.score_every`, every that many steps the row also gets `score(model)`
-    (held-out segmentation scores), run in eval mode on a forked RNG so training is unchanged."""
+    (held-out segmentation scores), run in eval mode on a forked RNG so training is unchanged.
+    With `checkpoint`, training goes on from its saved state of `phase` and saves its state every
+    `cfg.checkpoint_every` steps and after the last step."""
     torch.manual_seed(cfg.seed)
     opt = torch.optim.AdamW(
         model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay
@@ -43,11 +49,14 @@ def train(
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: lr_factor(s, cfg.warmup_steps, cfg.schedule_steps or cfg.steps)
     )
+    first, curve, window = 0, [], []
+    if checkpoint is not None:
+        first, curve, window = checkpoint.restore(phase, cfg.steps, model, opt, sched)
     model.train()
-    curve, window = [], []
     started = time.perf_counter()
-    bar = tqdm(range(cfg.steps), desc=f"pretrain {cfg.model}", disable=not progress)
-    for step in bar:
+    bar = tqdm(total=cfg.steps, initial=first, desc=f"pretrain {cfg.model}", unit="step",
+               disable=not progress)  # fmt: skip
+    for step in range(first, cfg.steps):
         batch = sample(cfg.batch_size)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
             loss, logs = model.loss(batch)
@@ -66,8 +75,15 @@ def train(
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
             bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
             window = []
+        if checkpoint is not None and (
+            (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps
+        ):
+            checkpoint.save(phase, step + 1, model, opt, sched, curve, window)
+        bar.update(1)
+    bar.close()
     model.eval()
-    return curve, cfg.steps / (time.perf_counter() - started)
+    seconds = time.perf_counter() - started
+    return curve, (cfg.steps - first) / seconds if first < cfg.steps else 0.0
 
 
 def scored(model: nn.Module, score: Callable[[nn.Module], dict[str, float]]) -> dict[str, float]:
