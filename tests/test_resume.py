@@ -201,13 +201,12 @@ def test_train_resumes_from_its_checkpoint(work, demos, features, policy):
     out = work / "cut" / "policy"
     args = stage(work, "train", "--encoder", "efficientnet_lite0", "--demos", demos,
                  "--features", features, "--out", out)  # fmt: skip
-    log = out.parent / ".policy.resume" / "log.csv"
-    # the checkpoint's last file, complete: its rows up to the first checkpoint and a newline
-    every = PARAMS["train"]["checkpoint_every"]
-    kill_when(args, work, lambda: log.is_file() and log.read_text().count("\n") == every + 1)
+    last = out.parent / ".policy.resume" / "last"
+    # weights, optimizer state and log are swapped in together: any moment after the first is safe
+    kill_when(args, work, lambda: (last / "log.csv").is_file())
     assert not (out / "policy").exists()
     run(args, work)
-    assert not log.parent.exists()
+    assert not last.parent.exists()
     for name in ("policy/model.safetensors", "policy/config.json", "log.csv"):
         assert (out / name).read_bytes() == (policy / name).read_bytes(), name
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,8 +52,13 @@ class PolicyBundle:
                 )
 
 
-def save_checkpoint(path: Path, bundle: PolicyBundle) -> None:
-    """Write `bundle` to the folder `path` atomically (a temporary folder, then rename)."""
+def save_checkpoint(
+    path: Path, bundle: PolicyBundle, extra: Callable[[Path], None] | None = None
+) -> None:
+    """Write `bundle` to the folder `path` atomically (a temporary folder, then rename).
+
+    `extra(folder)` writes further files (optimizer state, the loss log) into the temporary folder,
+    so that they appear together with the weights or not at all."""
     tmp = path.with_name(path.name + ".tmp")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -66,6 +72,8 @@ def save_checkpoint(path: Path, bundle: PolicyBundle) -> None:
     config = {"schema": CHECKPOINT_SCHEMA, "policy": bundle.model.cfg.as_dict(),
               "instructions": bundle.instructions, "encoder": bundle.encoder, "meta": bundle.meta}  # fmt: skip
     (tmp / "config.json").write_text(json.dumps(config, indent=2))
+    if extra is not None:
+        extra(tmp)
     if path.exists():
         old = path.with_name(path.name + ".old")
         if old.exists():

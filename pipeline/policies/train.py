@@ -170,7 +170,7 @@ def train_policy(
     _save_last(work, bundle, optim, step, log)
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out / "policy", bundle)
-    shutil.copyfile(work / "log.csv", out / "log.csv")
+    shutil.copyfile(work / "last" / "log.csv", out / "log.csv")
     val = [r["val_loss"] for r in log if r["val_loss"] != ""]
     return {"steps": step, "train_loss": float(np.mean([r["train_loss"] for r in log[-50:]])),
             "val_loss": float(val[-1]) if val else float("nan"),
@@ -183,14 +183,18 @@ def _save_last(
     out: Path, bundle: PolicyBundle, optim: torch.optim.Optimizer, step: int, log: list
 ) -> None:
     bundle.meta["step"] = step
-    save_checkpoint(out / "last", bundle)
-    # tensors, numbers and plain containers only: it loads with weights_only=True, no allow-list
-    state = plain_state({"optimizer": optim.state_dict(), "step": step})
-    torch.save(state, out / "last" / "optimizer.pt")
-    with open(out / "log.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss"])
-        writer.writeheader()
-        writer.writerows(log)
+
+    def optimizer_and_log(folder: Path) -> None:
+        # tensors, numbers and plain containers only: it loads with weights_only=True, no allow-list
+        state = plain_state({"optimizer": optim.state_dict(), "step": step})
+        torch.save(state, folder / "optimizer.pt")
+        with open(folder / "log.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss"])
+            writer.writeheader()
+            writer.writerows(log)
+
+    # weights, optimizer state and log appear together: a kill at any moment leaves a whole one
+    save_checkpoint(out / "last", bundle, optimizer_and_log)
 
 
 def _resume(
@@ -205,7 +209,7 @@ def _resume(
     model.load_state_dict(load_checkpoint(last).model.state_dict())
     state = load_checkpoint_file(last / "optimizer.pt")
     optim.load_state_dict(state["optimizer"])
-    return int(state["step"]), _read_log(out / "log.csv")[: int(state["step"])]
+    return int(state["step"]), _read_log(last / "log.csv")[: int(state["step"])]
 
 
 def _read_log(path: Path) -> list[dict[str, Any]]:
