@@ -134,8 +134,8 @@ def encode(
     """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
     from pipeline.config import load_params
     from pipeline.demos.reader import DemoStore
-    from pipeline.encoders.base import build_encoder
     from pipeline.features.encode import encode_store
+    from pipeline.zoo import build_encoder
 
     cfg = load_params(params)
     family, options = cfg.encoder_options(encoder)
@@ -320,10 +320,10 @@ def conditions() -> None:
 @app.command()
 def encoders() -> None:
     """List the registered encoders with their kind and token shape (random init, no download)."""
-    import pipeline.encoders.families  # noqa: F401
     from pipeline.encoders.base import ENCODERS
+    from pipeline.zoo import encoder_names
 
-    for name in ENCODERS.names():
+    for name in encoder_names():
         typer.echo(f"{name:28s} {(ENCODERS.get(name).__doc__ or '').strip().splitlines()[0]}")
 
 

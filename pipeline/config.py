@@ -7,110 +7,30 @@ and the allowed ones, and each section's `__post_init__` checks values and says 
 from __future__ import annotations
 
 import dataclasses
-import types
-import typing
 from pathlib import Path
-from typing import Any, Literal, TypeVar, get_args, get_origin
+from typing import Any, Literal
 
 import yaml
 
 from pipeline.encoders.base import EncoderOptions
 from pipeline.errors import ConfigError, InputError
+from pipeline.mapping import check_positive, describe, from_mapping, to_mapping
+from pipeline.policies.config import TrainConfig
 from pipeline.slots.config import PretrainConfig
 
-C = TypeVar("C")
-
-
-def _describe(value: Any) -> str:
-    return f"{value!r} ({type(value).__name__})"
-
-
-def _coerce(value: Any, hint: Any, where: str) -> Any:
-    """Check `value` against the type `hint` and convert lists to tuples and nested mappings."""
-    origin = get_origin(hint)
-    if hint is Any:
-        return value
-    if origin in (typing.Union, types.UnionType):
-        errors = []
-        for option in get_args(hint):
-            if option is type(None) and value is None:
-                return None
-            try:
-                return _coerce(value, option, where)
-            except ConfigError as error:
-                errors.append(str(error))
-        raise ConfigError(f"{where}: {_describe(value)} matches none of {hint}")
-    if origin is Literal:
-        allowed = get_args(hint)
-        if value not in allowed:
-            raise ConfigError(f"{where}: {_describe(value)} is not one of {list(allowed)}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where}: expected a list, got {_describe(value)}")
-        args = get_args(hint)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(args) != len(value):
-            raise ConfigError(f"{where}: expected {len(args)} items, got {_describe(value)}")
-        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping, got {_describe(value)}")
-        key_type, value_type = get_args(hint)
-        return {
-            _coerce(k, key_type, where): _coerce(v, value_type, f"{where}.{k}")
-            for k, v in value.items()
-        }
-    if dataclasses.is_dataclass(hint):
-        return from_mapping(hint, value, where)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where}: expected a number, got {_describe(value)}")
-        return float(value)
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {_describe(value)}")
-        return value
-    if hint in (str, bool):
-        if not isinstance(value, hint):
-            raise ConfigError(f"{where}: expected {hint.__name__}, got {_describe(value)}")
-        return value
-    raise TypeError(f"{where}: unsupported config type {hint}")
-
-
-def from_mapping(cls: type[C], data: Any, where: str = "") -> C:
-    """Build the frozen dataclass `cls` from a YAML mapping, refusing unknown keys."""
-    where = where or cls.__name__
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {_describe(data)}")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed keys: {sorted(fields)}")
-    hints = typing.get_type_hints(cls)
-    kwargs = {name: _coerce(data[name], hints[name], f"{where}.{name}") for name in data}
-    missing = [
-        name
-        for name, f in fields.items()
-        if name not in kwargs
-        and f.default is dataclasses.MISSING
-        and f.default_factory is dataclasses.MISSING
-    ]
-    if missing:
-        raise ConfigError(f"{where}: missing required key(s) {missing}")
-    try:
-        return cls(**kwargs)
-    except (ValueError, TypeError) as error:
-        if isinstance(error, ConfigError):
-            raise
-        raise ConfigError(f"{where}: {error}") from error
+__all__ = [
+    "ConfigError",
+    "PretrainConfig",
+    "TrainConfig",
+    "from_mapping",
+    "load_params",
+    "pretrain_section",
+    "to_mapping",
+]
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping at the top; a syntax error names line and column."""
+    """Read a YAML file that must hold a mapping at the top; a syntax error names its place."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"params file {str(path)!r} does not exist")
@@ -119,7 +39,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     except yaml.YAMLError as error:
         raise ConfigError(_yaml_error_message(path, error)) from None
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top, got {_describe(data)}")
+        raise ConfigError(f"{path}: expected a mapping at the top, got {describe(data)}")
     return data
 
 
@@ -131,17 +51,6 @@ def _yaml_error_message(path: Path, error: yaml.YAMLError) -> str:
     where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
     detail = f"{problem} ({context})" if context else problem
     return f"{where}: YAML syntax error: {detail}"
-
-
-def to_mapping(obj: Any) -> Any:
-    """A dataclass (possibly nested) as plain YAML/JSON-ready data."""
-    if dataclasses.is_dataclass(obj):
-        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple | list):
-        return [to_mapping(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: to_mapping(v) for k, v in obj.items()}
-    return obj
 
 
 PAPER_METAWORLD_TASKS: tuple[str, ...] = (
@@ -163,7 +72,8 @@ class RenderConfig:
     resolution: tuple[int, int] = (128, 128)
     """Image height and width in pixels."""
     quality: Literal["fast", "balanced", "default"] = "fast"
-    """fast: no shadows, anti-aliasing or reflections; balanced: reflections; default: the suite's look."""
+    """fast: no shadows, anti-aliasing or reflections; balanced: reflections; default: the suite's
+    look."""
     segmentation: bool = True
     """Also store a ground-truth entity-id map per camera and step."""
     seed: int = 0
@@ -185,9 +95,7 @@ class RenderConfig:
 
     def __post_init__(self) -> None:
         positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
+        check_positive(self, positive)
         if self.post_success_steps < 0:
             raise InputError(f"post_success_steps must be >= 0, got {self.post_success_steps}")
         if min(self.resolution) <= 0:
@@ -221,63 +129,12 @@ class EncodeConfig:
             raise InputError(f"threads must be >= 0, got {self.threads}")
 
 
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """The train stage: a BAKU-style policy per (encoder, seed), from cached features."""
-
-    suite: str = "metaworld"
-    """Suite whose demo and feature stores are used."""
-    history: int = 4
-    """H: observation steps seen by the policy (paper: 4)."""
-    chunk: int = 10
-    """C: future actions predicted per step (paper: 10)."""
-    width: int = 256
-    """Transformer width."""
-    layers: int = 8
-    """Transformer layers (paper: 8)."""
-    heads: int = 4
-    """Attention heads (paper: 4)."""
-    head_hidden: int = 256
-    """Hidden size of the action head MLP (paper: 256)."""
-    dropout: float = 0.1
-    steps: int = 2000
-    """Optimiser steps."""
-    batch_size: int = 64
-    lr: float = 3e-4
-    weight_decay: float = 0.01
-    warmup_steps: int = 100
-    val_fraction: float = 0.1
-    """Share of each task's episodes held out for the validation loss."""
-    eval_every: int = 100
-    """Steps between validation losses."""
-    checkpoint_every: int = 500
-    """Steps between resumable checkpoints."""
-    text_model: str = "all-MiniLM-L6-v2"
-    """Sentence embedding model of the instructions (any Hugging Face text model)."""
-    threads: int = 0
-    """torch CPU threads; 0 uses every core."""
-
-    def __post_init__(self) -> None:
-        for name in ("history", "chunk", "width", "layers", "heads", "head_hidden", "steps",
-                     "batch_size", "eval_every", "checkpoint_every"):  # fmt: skip
-            if getattr(self, name) <= 0:
-                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.width % self.heads:
-            raise InputError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
-        if not 0 <= self.val_fraction < 1:
-            raise InputError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
-        if self.lr <= 0 or not 0 <= self.dropout < 1:
-            raise InputError(f"lr must be > 0 and dropout in [0, 1), got {self.lr}, {self.dropout}")
-        if self.warmup_steps < 0 or self.threads < 0:
-            raise InputError("warmup_steps and threads must be >= 0")
-
-
 DEFAULT_CONDITIONS = ("id", "distractors-easy", "distractors-hard", "textures", "lighting")
 
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    """The evaluate stage: live rollouts per task and condition, eval seeds apart from demo seeds."""
+    """The evaluate stage: live rollouts per task and condition, seeds apart from the demos'."""
 
     suite: str = "metaworld"
     """Suite whose demo store (cameras, size, quality) and tasks are evaluated."""
@@ -301,9 +158,7 @@ class EvalConfig:
     """Frames of a replayed demonstration whose online features must equal the stored ones."""
 
     def __post_init__(self) -> None:
-        for name in ("episodes_per_task", "horizon", "envs"):
-            if getattr(self, name) <= 0:
-                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
+        check_positive(self, ("episodes_per_task", "horizon", "envs"))
         for name in ("workers", "videos_per_condition", "check_frames"):
             if getattr(self, name) < 0:
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")

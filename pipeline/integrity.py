@@ -41,8 +41,7 @@ def rebuild_command(path: Path, attrs: dict[str, Any]) -> str:
     if "encoder" in request:
         name = request["encoder"]["name"]
         return (
-            f"manirep encode --encoder {name} --out {path} --overwrite"
-            " (or dvc repro -f its stage)"
+            f"manirep encode --encoder {name} --out {path} --overwrite (or dvc repro -f its stage)"
         )
     suite = request.get("suite", "<suite>")
     return (

@@ -5,7 +5,15 @@ import dataclasses
 import pytest
 import yaml
 
-from pipeline.config import ConfigError, Params, RenderConfig, from_mapping, load_params, to_mapping
+from pipeline.config import (
+    ConfigError,
+    Params,
+    RenderConfig,
+    TrainConfig,
+    from_mapping,
+    load_params,
+    to_mapping,
+)
 from tests.conftest import REPO
 
 
@@ -19,12 +27,11 @@ def test_packaged_profiles_load(name):
 
 
 def test_every_configured_encoder_is_registered():
-    import pipeline.encoders.families  # noqa: F401
-    from pipeline.encoders.base import ENCODERS
     from pipeline.profiles import profile_path
+    from pipeline.zoo import encoder_names
 
     for path in (REPO / "params.yaml", profile_path("paper"), profile_path("tiny")):
-        assert set(load_params(path).encoders) <= set(ENCODERS.names()), path
+        assert set(load_params(path).encoders) <= set(encoder_names()), path
 
 
 def test_repo_params_load():
@@ -79,3 +86,43 @@ def test_sections_are_frozen():
     cfg = RenderConfig()
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.seed = 3  # type: ignore[misc]
+
+
+def test_train_section_stays_flat_with_the_keys_of_params_yaml():
+    keys = set(yaml.safe_load((REPO / "params.yaml").read_text())["train"])
+    assert {f.name for f in dataclasses.fields(TrainConfig)} == keys
+
+
+def test_train_section_hands_its_fields_to_the_policy_and_the_trainer():
+    from pipeline.mapping import from_fields
+    from pipeline.policies.config import BakuArch, BakuConfig, TrainSettings
+
+    train = TrainConfig(history=3, width=64, heads=2, dropout=0.0, steps=7, lr=1e-3)
+    shapes = dict(kind="global", views=1, tokens=1, token_dim=8, proprio_dim=4, text_dim=8,
+                  action_dim=4)  # fmt: skip
+    arch = from_fields(BakuConfig, train, **shapes)
+    assert [getattr(arch, f.name) for f in dataclasses.fields(BakuArch)] == [
+        getattr(train, f.name) for f in dataclasses.fields(BakuArch)
+    ]
+    assert BakuConfig(**arch.as_dict()) == arch  # a checkpoint's `policy` reads back
+    settings = from_fields(TrainSettings, train)
+    assert dataclasses.asdict(settings) == {
+        f.name: getattr(train, f.name) for f in dataclasses.fields(TrainSettings)
+    }
+    with pytest.raises(TypeError, match="kind"):
+        from_fields(BakuConfig, train)
+
+
+@pytest.mark.parametrize(
+    "key,value,match",
+    [
+        ("width", 30, "multiple of heads"),
+        ("dropout", 1.0, "dropout"),
+        ("steps", 0, "steps must be positive"),
+        ("val_fraction", 1.0, "val_fraction"),
+        ("threads", -1, "threads"),
+    ],
+)
+def test_train_section_checks_every_part(key, value, match):
+    with pytest.raises(ConfigError, match=match):
+        from_mapping(TrainConfig, {key: value})

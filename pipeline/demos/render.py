@@ -13,63 +13,19 @@ import time
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from pipeline.config import RenderConfig, to_mapping
+from pipeline.config import RenderConfig
 from pipeline.demos.schema import SCHEMA, demo_arrays
 from pipeline.demos.writer import StoreWriter
 from pipeline.envs.base import SUITES, Env, RenderSettings
+from pipeline.envs.scenes import CleanScene, EnvCache, SceneFactory
 from pipeline.errors import InputError
+from pipeline.mapping import to_mapping
 from pipeline.seeding import seed_for
-
-
-class SceneFactory(Protocol):
-    """How the scene of an episode is chosen and built (the visual condition plugs in here)."""
-
-    def draw(self, task: str, seed: int) -> str:
-        """The condition value of the episode of `seed`, as JSON text."""
-        ...
-
-    def build(self, task: str, value: str) -> Env:
-        """An env of `task` whose scene shows `value`."""
-        ...
-
-
-class CleanScene:
-    """The suite's own scene, unchanged."""
-
-    def __init__(self, suite_name: str, settings: RenderSettings) -> None:
-        self.suite = SUITES.get(suite_name)
-        self.settings = settings
-
-    def draw(self, task: str, seed: int) -> str:
-        return "{}"
-
-    def build(self, task: str, value: str) -> Env:
-        return self.suite.make(task, self.settings)
-
-
-class EnvCache:
-    """Keeps the last env built and reuses it while task and scene value stay the same."""
-
-    def __init__(self, scenes: SceneFactory) -> None:
-        self.scenes = scenes
-        self._key: tuple[str, str] | None = None
-        self._env: Env | None = None
-
-    def get(self, task: str, value: str) -> Env:
-        if self._key != (task, value):
-            self.close()
-            self._env, self._key = self.scenes.build(task, value), (task, value)
-        return self._env
-
-    def close(self) -> None:
-        if self._env is not None:
-            self._env.close()
-        self._env, self._key = None, None
 
 
 @dataclass(frozen=True)

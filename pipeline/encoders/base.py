@@ -1,4 +1,7 @@
-"""The `FrozenEncoder` protocol, the registry of encoder factories, and a torch-module adapter.
+"""The `FrozenEncoder` protocol, its options, and the registry of encoder factories.
+
+Families register into `ENCODERS`; `pipeline.zoo.build_encoder` imports every family and builds any
+registered name.
 
 Shape legend: B frames, H, W image size, N tokens per view, D token dim, K slots.
 Every encoder is frozen (`eval()`, no grads) and the same object serves the encode stage and the
@@ -61,10 +64,3 @@ class EncoderOptions:
 
 EncoderFactory = Callable[[EncoderOptions], FrozenEncoder]
 ENCODERS: Registry[EncoderFactory] = Registry("encoder")
-
-
-def build_encoder(name: str, options: EncoderOptions | None = None) -> FrozenEncoder:
-    """The registered encoder `name`, frozen and ready."""
-    import pipeline.encoders.families  # noqa: F401  (registers every family)
-
-    return ENCODERS.get(name)(options or EncoderOptions())

@@ -1,16 +1,29 @@
 """Scene factories: the visual condition of each episode, drawn from its seed, and its env.
 
-The render stage and the evaluate stage both build their envs through a `ConditionScene`, so a
-demonstration and a rollout under the same condition, pool and seed see the same scene.
+The render stage and the evaluate stage both build their envs through a `ConditionScene` (or the
+suite's own `CleanScene`) kept in an `EnvCache`, so a demonstration and a rollout under the same
+condition, pool and seed see the same scene.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
-from pipeline.envs.base import Env, RenderSettings
+from pipeline.envs.base import SUITES, Env, RenderSettings
 from pipeline.envs.conditions import PoolName, build_condition, describe
 from pipeline.envs.metaworld import MetaWorldEnv
+
+
+class SceneFactory(Protocol):
+    """How the scene of an episode is chosen and built (the visual condition plugs in here)."""
+
+    def draw(self, task: str, seed: int) -> str:
+        """The condition value of the episode of `seed`, as JSON text."""
+        ...
+
+    def build(self, task: str, value: str) -> Env:
+        """An env of `task` whose scene shows `value`."""
+        ...
 
 
 class ConditionScene:
@@ -35,3 +48,37 @@ class ConditionScene:
         drawn = self._values[value]
         return MetaWorldEnv(task, self.settings, scene_edit=self.condition.scene_edit(drawn),
                             on_reset=self.condition.on_reset(drawn))  # fmt: skip
+
+
+class CleanScene:
+    """The suite's own scene, unchanged."""
+
+    def __init__(self, suite_name: str, settings: RenderSettings) -> None:
+        self.suite = SUITES.get(suite_name)
+        self.settings = settings
+
+    def draw(self, task: str, seed: int) -> str:
+        return "{}"
+
+    def build(self, task: str, value: str) -> Env:
+        return self.suite.make(task, self.settings)
+
+
+class EnvCache:
+    """Keeps the last env built and reuses it while task and scene value stay the same."""
+
+    def __init__(self, scenes: SceneFactory) -> None:
+        self.scenes = scenes
+        self._key: tuple[str, str] | None = None
+        self._env: Env | None = None
+
+    def get(self, task: str, value: str) -> Env:
+        if self._key != (task, value):
+            self.close()
+            self._env, self._key = self.scenes.build(task, value), (task, value)
+        return self._env
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+        self._env, self._key = None, None

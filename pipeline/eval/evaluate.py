@@ -25,9 +25,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.config import EvalConfig, Params, to_mapping
+from pipeline.config import EvalConfig, Params
 from pipeline.demos.reader import DemoStore
-from pipeline.encoders.base import FrozenEncoder, build_encoder
+from pipeline.encoders.base import FrozenEncoder
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import build_condition
 from pipeline.errors import OutputExistsError, RunFailed
@@ -36,11 +36,13 @@ from pipeline.eval.rollout import Actor, ExpertActor, Job, PolicyActor, run_roll
 from pipeline.eval.video import write_video
 from pipeline.eval.workers import EnvHost, start_hosts
 from pipeline.features.reader import FeatureStore
+from pipeline.mapping import to_mapping
 from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import BLIND, policy_dir
 from pipeline.policies.runner import PolicyRunner
 from pipeline.seeding import seed_for
 from pipeline.storage import digest_json
+from pipeline.zoo import build_encoder
 
 EXPERT = "expert"
 

@@ -33,8 +33,7 @@ class EnvHost:
     """Runs envs of one condition and pool; the same object serves in-process and in a worker."""
 
     def __init__(self, condition: str, pool: str, settings: RenderSettings) -> None:
-        from pipeline.demos.render import EnvCache
-        from pipeline.envs.scenes import ConditionScene
+        from pipeline.envs.scenes import ConditionScene, EnvCache
 
         self.scenes = ConditionScene(condition, pool, settings)
         self.cache = EnvCache(self.scenes)

@@ -17,13 +17,14 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from pipeline.config import to_mapping
 from pipeline.demos.reader import DemoStore
 from pipeline.demos.schema import EPISODE_COLUMNS
 from pipeline.demos.writer import StoreWriter
-from pipeline.encoders.base import EncoderOptions, FrozenEncoder, build_encoder
+from pipeline.encoders.base import EncoderOptions, FrozenEncoder
 from pipeline.errors import InputError
 from pipeline.features.schema import SCHEMA, feature_arrays
+from pipeline.mapping import to_mapping
+from pipeline.zoo import build_encoder
 
 
 @dataclass(frozen=True)

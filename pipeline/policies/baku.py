@@ -12,44 +12,14 @@ W model width, L sequence length, C chunk, A action dim.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pipeline.policies.config import BakuConfig
 
-@dataclass(frozen=True)
-class BakuConfig:
-    """Architecture of the policy (paper: 8 layers, 4 heads, head MLP 256, C = 10, H = 4)."""
-
-    kind: str  # global | dense | slots | blind
-    views: int
-    tokens: int  # N per view (0 for blind)
-    token_dim: int  # D (0 for blind)
-    proprio_dim: int
-    text_dim: int
-    action_dim: int
-    history: int = 4
-    chunk: int = 10
-    width: int = 256
-    layers: int = 8
-    heads: int = 4
-    head_hidden: int = 256
-    dropout: float = 0.1
-
-    @property
-    def step_tokens(self) -> int:
-        """Tokens per history step: V * N image tokens, proprio, action."""
-        return self.views * self.tokens + 2
-
-    @property
-    def length(self) -> int:
-        return 1 + self.history * self.step_tokens
-
-    def as_dict(self) -> dict:
-        return asdict(self)
+__all__ = ["BakuConfig", "BakuPolicy"]
 
 
 class CausalSelfAttention(nn.Module):

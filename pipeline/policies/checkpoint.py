@@ -20,7 +20,8 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from pipeline.errors import InputError, MissingInputError
-from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.baku import BakuPolicy
+from pipeline.policies.config import BakuConfig
 from pipeline.policies.normalize import Normalizer
 
 CHECKPOINT_SCHEMA = "manirep.policy/1"

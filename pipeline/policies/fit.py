@@ -15,10 +15,11 @@ import torch
 from pipeline.config import Params
 from pipeline.demos.reader import DemoStore
 from pipeline.features.reader import FeatureStore
-from pipeline.policies.baku import BakuConfig
+from pipeline.mapping import from_fields
+from pipeline.policies.config import BakuConfig, TrainSettings
 from pipeline.policies.data import load_policy_data
 from pipeline.policies.text import embed_instructions
-from pipeline.policies.train import TrainSettings, train_policy
+from pipeline.policies.train import train_policy
 
 BLIND = "blind"
 
@@ -57,15 +58,15 @@ def fit_policy(
     kind = BLIND if feature_store is None else feature_store.kind
     tokens, dim = (0, 0) if feature_store is None else feature_store.token_shape
     embeddings = embed_instructions(data.instructions, t.text_model)
-    arch = BakuConfig(
-        kind=kind, views=len(store.cameras), tokens=tokens, token_dim=dim,
+    arch = from_fields(
+        BakuConfig, t, kind=kind, views=len(store.cameras), tokens=tokens, token_dim=dim,
         proprio_dim=data.proprio.shape[1], text_dim=embeddings.shape[1],
-        action_dim=data.actions.shape[1], history=t.history, chunk=t.chunk, width=t.width,
-        layers=t.layers, heads=t.heads, head_hidden=t.head_hidden, dropout=t.dropout,
+        action_dim=data.actions.shape[1],
     )  # fmt: skip
-    settings = TrainSettings(t.steps, t.batch_size, t.lr, t.weight_decay, t.warmup_steps,
-                             t.val_fraction, t.eval_every, t.checkpoint_every, seed)  # fmt: skip
+    settings = from_fields(TrainSettings, t)
     work = out.parent / f".{out.name}.resume"
-    metrics = train_policy(data, arch, settings, embeddings, encoder_attrs, out, work, progress)
+    metrics = train_policy(
+        data, arch, settings, seed, embeddings, encoder_attrs, out, work, progress
+    )
     shutil.rmtree(work, ignore_errors=True)
     return {"encoder": encoder, "seed": seed, **metrics}

@@ -14,7 +14,7 @@ import json
 import math
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +24,9 @@ from tqdm.auto import tqdm
 
 from pipeline.encoders.safe_load import load_checkpoint_file, plain_state
 from pipeline.errors import OutputExistsError, RunFailed
-from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.baku import BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
+from pipeline.policies.config import BakuConfig, TrainSettings
 from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
 from pipeline.policies.normalize import Normalizer
 from pipeline.storage import digest_json
@@ -33,21 +34,6 @@ from pipeline.storage import digest_json
 
 class NonFiniteLoss(RunFailed):
     """The training loss became NaN or infinite."""
-
-
-@dataclass(frozen=True)
-class TrainSettings:
-    """Optimisation settings (the `train` params section supplies them)."""
-
-    steps: int
-    batch_size: int
-    lr: float
-    weight_decay: float
-    warmup_steps: int
-    val_fraction: float
-    eval_every: int
-    checkpoint_every: int
-    seed: int
 
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -85,6 +71,7 @@ def train_policy(
     data: PolicyData,
     arch: BakuConfig,
     settings: TrainSettings,
+    seed: int,
     task_embeddings: np.ndarray,
     encoder: dict[str, Any],
     out: Path,
@@ -96,8 +83,8 @@ def train_policy(
     `work` keeps the resumable state (`last/`, the log so far) apart from the outputs, so a stage
     that is interrupted (or whose outputs DVC removed before rerunning) resumes from it.
     """
-    torch.manual_seed(settings.seed)
-    train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, settings.seed)
+    torch.manual_seed(seed)
+    train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, seed)
     frames = np.concatenate(
         [np.arange(s, s + n) for s, n in zip(data.starts[train_eps], data.lengths[train_eps])]
     )
@@ -115,8 +102,9 @@ def train_policy(
     optim = torch.optim.AdamW(
         model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
     )
+    settings_and_seed = {**asdict(settings), "seed": seed}
     request = digest_json(
-        {"arch": arch.as_dict(), "settings": settings.__dict__, "encoder": encoder}
+        {"arch": arch.as_dict(), "settings": settings_and_seed, "encoder": encoder}
     )
     bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings, encoder,
                           {"request": request, "train_episodes": train_eps.tolist(),
@@ -132,10 +120,8 @@ def train_policy(
         while step < settings.steps:
             t0 = time.perf_counter()
             # every step's batch and dropout depend on (seed, step) only, so a resumed run is exact
-            batch = train_set.sample(
-                settings.batch_size, np.random.default_rng([settings.seed, step])
-            )
-            torch.manual_seed(settings.seed * 1_000_003 + step)
+            batch = train_set.sample(settings.batch_size, np.random.default_rng([seed, step]))
+            torch.manual_seed(seed * 1_000_003 + step)
             t1 = time.perf_counter()
             for group in optim.param_groups:
                 group["lr"] = learning_rate(step, settings)

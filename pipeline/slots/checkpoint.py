@@ -14,7 +14,8 @@ from typing import Any
 from torch import nn
 
 from pipeline.errors import InputError, MissingInputError
-from pipeline.slots.config import PretrainConfig
+from pipeline.mapping import from_mapping, to_mapping
+from pipeline.slots.config import PretrainConfig, SlotArch
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.videosaur import Videosaur
 
@@ -22,35 +23,10 @@ WEIGHTS, CONFIG = "model.safetensors", "config.json"
 FORMAT = "manirep.slots/1"
 
 
-def build_model(cfg: PretrainConfig, feat_dim: int, n_patches: int) -> Dinosaur | Videosaur:
+def build_model(cfg: SlotArch, feat_dim: int, n_patches: int) -> Dinosaur | Videosaur:
     """The slot model `cfg.model` over (N = n_patches, D = feat_dim) features, untrained."""
-    common = dict(
-        feat_dim=feat_dim,
-        n_patches=n_patches,
-        n_slots=cfg.n_slots,
-        slot_dim=cfg.slot_dim,
-        iters=cfg.iters,
-        init=cfg.init,
-        straight_through=cfg.straight_through,
-        proj_dim=cfg.feature_dim,
-        decoder_hidden=cfg.decoder_hidden,
-        patch_norm=cfg.patch_norm,
-        slot_mlp=cfg.slot_mlp,
-    )
-    if cfg.model == "dinosaur":
-        return Dinosaur(**common, decoder_layers=cfg.decoder_layers)
-    return Videosaur(
-        **common,
-        allocator_layers=cfg.allocator_layers,
-        predictor_layers=cfg.predictor_layers,
-        predictor_hidden=cfg.predictor_hidden,
-        predictor_heads=cfg.predictor_heads,
-        sim_temperature=cfg.sim_temperature,
-        featrec_weight=cfg.featrec_weight,
-        decoder=cfg.decoder if cfg.decoder != "auto" else "slotmixer",
-        decoder_layers=cfg.decoder_layers,
-        predictor_norm=cfg.predictor_norm,
-    )
+    model = Videosaur if cfg.model == "videosaur" else Dinosaur
+    return model(cfg, feat_dim, n_patches)
 
 
 def save_checkpoint(
@@ -58,8 +34,6 @@ def save_checkpoint(
 ) -> Path:
     """Write `model.safetensors` and `config.json` into `folder`; returns the weights path."""
     from safetensors.torch import save_file
-
-    from pipeline.config import to_mapping
 
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().float().contiguous() for k, v in model.state_dict().items()}
@@ -93,8 +67,6 @@ def load_checkpoint(
 ) -> tuple[Dinosaur | Videosaur, PretrainConfig, dict[str, Any]]:
     """Rebuild the model of a checkpoint folder (eval mode) with its config and metadata."""
     from safetensors.torch import load_file
-
-    from pipeline.config import from_mapping
 
     folder = Path(folder)
     meta = read_meta(folder)

@@ -1,5 +1,10 @@
 """`pretrain.<model_name>` in params.yaml: one frozen dataclass per slot model to pretrain.
 
+`PretrainConfig` is the section, flat as params.yaml writes it; its base `SlotArch` holds the
+model's fields (architecture and loss), each written once here. The model (`Dinosaur`,
+`Videosaur`), the trainer and the checkpoint all take the one config object; `Layout` holds the
+few widths that only a released checkpoint fixes.
+
 The defaults are a small CPU profile: a DINOSAUR-style model over EfficientNet-Lite0 stride-16
 features of our rendered MetaWorld demos, with BO-QSA's learned queries and straight-through trick
 (the recipe that made masks split within a few thousand CPU steps). `PAPER` holds the paper's
@@ -14,6 +19,7 @@ import dataclasses
 from typing import Literal
 
 from pipeline.errors import InputError
+from pipeline.mapping import check_positive
 
 MODELS = ("dinosaur", "videosaur")
 BACKBONES = ("efficientnet_lite0", "dinov2_vitb14")
@@ -38,23 +44,11 @@ class SourceConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class PretrainConfig:
-    """Pretraining of one slot model on cached frozen-backbone features of robot video."""
+class SlotArch:
+    """A slot model's architecture and loss: what `Dinosaur` and `Videosaur` are built from."""
 
     model: Literal["dinosaur", "videosaur"] = "dinosaur"
     """dinosaur: per-frame slots + MLP decoder; videosaur: predictor across frames + SlotMixer."""
-    backbone: Literal["efficientnet_lite0", "dinov2_vitb14"] = "efficientnet_lite0"
-    """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14)."""
-    feature_stride: Literal[8, 14, 16] = 16
-    """Lite0: 16 (112-d map) or 8 (40-d map); DINOv2: 14 (its patch size)."""
-    image_size: int = 224
-    """Square network input after resize and centre crop (paper: 224)."""
-    sources: tuple[SourceConfig, ...] = ()
-    """Training mixture; empty means the demo store given on the command line (--demos)."""
-    holdout_fraction: float = 0.2
-    """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
-    eval_frames: int = 96
-    """Held-out frames (with segmentation) scored for FG-ARI and mBO."""
     target_norm: Literal["none", "channel", "patch", "channel_patch"] = "channel"
     """Feature normalisation before grouping and reconstruction: `channel` standardises each channel
     with the cache's mean and std; `patch` scales each patch vector to norm sqrt(D) (a cosine loss,
@@ -92,6 +86,86 @@ class PretrainConfig:
     """VIDEOSAUR: a LayerNorm on the predictor's output (SAVi's post-norm predictor). Without it
     the slots handed from frame to frame grew here by ~18 a frame (norm 22 at frame 0, 1,000 at
     frame 60 after training on 3-frame clips) and drowned what they encode."""
+    sim_temperature: float = 0.075
+    """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
+    featrec_weight: float = 0.1
+    """Weight of VIDEOSAUR's feature reconstruction loss next to the temporal similarity loss."""
+
+    def __post_init__(self) -> None:
+        positive = (
+            "n_slots",
+            "slot_dim",
+            "iters",
+            "feature_dim",
+            "decoder_hidden",
+            "decoder_layers",
+            "predictor_layers",
+            "predictor_hidden",
+            "predictor_heads",
+            "allocator_layers",
+        )
+        check_positive(self, positive)
+        if self.sim_temperature <= 0 or self.featrec_weight < 0:
+            raise InputError(
+                f"sim_temperature must be positive and featrec_weight >= 0, got "
+                f"{self.sim_temperature}, {self.featrec_weight}"
+            )
+        if self.model == "dinosaur" and self.decoder == "slotmixer":
+            raise InputError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
+        if self.predictor_norm and self.model != "videosaur":
+            raise InputError(
+                f"predictor_norm normalises VIDEOSAUR's predictor; model {self.model!r} has none"
+            )
+        if self.slot_dim % self.predictor_heads:
+            raise InputError(
+                f"slot_dim ({self.slot_dim}) must divide by "
+                f"predictor_heads ({self.predictor_heads})"
+            )
+
+    @property
+    def channel_norm(self) -> bool:
+        """Whether features are standardised per channel (`channel` and `channel_patch`)."""
+        return self.target_norm in ("channel", "channel_patch")
+
+    @property
+    def patch_norm(self) -> bool:
+        """Whether every patch vector is scaled to norm sqrt(D) (`patch` and `channel_patch`)."""
+        return self.target_norm in ("patch", "channel_patch")
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """Widths our models derive but a released checkpoint fixes (None: derived as ours are)."""
+
+    proj_hidden: int | None = None
+    """Hidden width of the input MLP (ours: 2 * max(D, feature_dim))."""
+    mlp_hidden: int | None = None
+    """Hidden width of slot attention's residual MLP (ours: 4 * slot_dim)."""
+    logit_scale: float | None = None
+    """Attention logit scale of the predictor and the allocator (ours: head_dim ** -0.5)."""
+    renderer_dims: tuple[int, ...] | None = None
+    """Widths of the SlotMixer renderer MLP (ours: (decoder_hidden,) * 3)."""
+    out_dim: int | None = None
+    """Width of VIDEOSAUR's decoder output (ours: D + N)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig(SlotArch):
+    """Pretraining of one slot model on cached frozen-backbone features of robot video: the
+    model's `SlotArch` (handed whole to the model and kept in its checkpoint) and the rest."""
+
+    backbone: Literal["efficientnet_lite0", "dinov2_vitb14"] = "efficientnet_lite0"
+    """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14)."""
+    feature_stride: Literal[8, 14, 16] = 16
+    """Lite0: 16 (112-d map) or 8 (40-d map); DINOv2: 14 (its patch size)."""
+    image_size: int = 224
+    """Square network input after resize and centre crop (paper: 224)."""
+    sources: tuple[SourceConfig, ...] = ()
+    """Training mixture; empty means the demo store given on the command line (--demos)."""
+    holdout_fraction: float = 0.2
+    """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
+    eval_frames: int = 96
+    """Held-out frames (with segmentation) scored for FG-ARI and mBO."""
     clip_len: int = 3
     """Consecutive frames per VIDEOSAUR training clip (DINOSAUR uses single frames)."""
     frame_step: int = 2
@@ -103,10 +177,6 @@ class PretrainConfig:
     clip_lr: float = 0.0
     """Peak AdamW rate of the clip phase after an image phase (warm-up and schedule restart);
     0: `lr`."""
-    sim_temperature: float = 0.075
-    """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
-    featrec_weight: float = 0.1
-    """Weight of VIDEOSAUR's feature reconstruction loss next to the temporal similarity loss."""
     batch_size: int = 32
     """Samples (frames or clips) per step (paper: 128)."""
     lr: float = 4e-4
@@ -146,19 +216,10 @@ class PretrainConfig:
     """Smallest crop side as a fraction of the frame's shorter side."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         positive = (
             "image_size",
             "eval_frames",
-            "n_slots",
-            "slot_dim",
-            "iters",
-            "feature_dim",
-            "decoder_hidden",
-            "decoder_layers",
-            "predictor_layers",
-            "predictor_hidden",
-            "predictor_heads",
-            "allocator_layers",
             "clip_len",
             "frame_step",
             "batch_size",
@@ -167,9 +228,7 @@ class PretrainConfig:
             "checkpoint_every",
             "cache_batch",
         )
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise InputError(f"{name} must be positive, got {getattr(self, name)}")
+        check_positive(self, positive)
         if self.score_every < 0 or self.score_every % self.log_every:
             raise InputError(
                 f"score_every must be 0 or a multiple of log_every ({self.log_every}), "
@@ -189,19 +248,10 @@ class PretrainConfig:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:
             raise InputError(f"holdout_fraction must be in (0, 1), got {self.holdout_fraction}")
-        if self.lr <= 0 or self.sim_temperature <= 0:
-            raise InputError(
-                f"lr and sim_temperature must be positive, got {self.lr}, {self.sim_temperature}"
-            )
-        if (
-            self.weight_decay < 0
-            or self.grad_clip < 0
-            or self.featrec_weight < 0
-            or self.warmup_steps < 0
-        ):
-            raise InputError(
-                "weight_decay, grad_clip, featrec_weight and warmup_steps must be >= 0"
-            )
+        if self.lr <= 0:
+            raise InputError(f"lr must be positive, got {self.lr}")
+        if self.weight_decay < 0 or self.grad_clip < 0 or self.warmup_steps < 0:
+            raise InputError("weight_decay, grad_clip and warmup_steps must be >= 0")
         if self.warmup_steps >= self.steps:
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"
@@ -212,8 +262,6 @@ class PretrainConfig:
                 f"backbone {self.backbone} has feature_stride in {list(strides)}, "
                 f"got {self.feature_stride}"
             )
-        if self.model == "dinosaur" and self.decoder == "slotmixer":
-            raise InputError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
         if self.model == "videosaur" and self.clip_len < 2:
             raise InputError(
                 f"videosaur trains on clips: clip_len must be >= 2, got {self.clip_len}"
@@ -230,25 +278,6 @@ class PretrainConfig:
                 f"clip_lr is the clip phase's rate after an image phase: >= 0 and only with "
                 f"image_steps, got {self.clip_lr} with image_steps {self.image_steps}"
             )
-        if self.predictor_norm and self.model != "videosaur":
-            raise InputError(
-                f"predictor_norm normalises VIDEOSAUR's predictor; model {self.model!r} has none"
-            )
-        if self.slot_dim % self.predictor_heads:
-            raise InputError(
-                f"slot_dim ({self.slot_dim}) must divide by "
-                f"predictor_heads ({self.predictor_heads})"
-            )
-
-    @property
-    def channel_norm(self) -> bool:
-        """Whether features are standardised per channel (`channel` and `channel_patch`)."""
-        return self.target_norm in ("channel", "channel_patch")
-
-    @property
-    def patch_norm(self) -> bool:
-        """Whether every patch vector is scaled to norm sqrt(D) (`patch` and `channel_patch`)."""
-        return self.target_norm in ("patch", "channel_patch")
 
     @property
     def frames_per_sample(self) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from pipeline.slots.config import Layout, SlotArch
 from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
 
 
@@ -57,57 +58,58 @@ class InputMLP(nn.Module):
         return self.mlp(x)
 
 
-class Dinosaur(nn.Module):
-    """Initializer -> input MLP -> slot attention -> MLP decoder, over (B, N, D) features.
+def grouping(
+    cfg: SlotArch, feat_dim: int, layout: Layout
+) -> tuple[nn.Module, InputMLP, SlotAttention]:
+    """The initializer, input MLP and slot attention that DINOSAUR and VIDEOSAUR share."""
+    initializer = build_initializer(cfg.init, cfg.n_slots, cfg.slot_dim)
+    proj_hidden = layout.proj_hidden or 2 * max(feat_dim, cfg.feature_dim)
+    project = InputMLP(feat_dim, cfg.feature_dim, proj_hidden)
+    attention = SlotAttention(
+        cfg.feature_dim,
+        cfg.slot_dim,
+        hidden_dim=layout.mlp_hidden,
+        iters=cfg.iters,
+        straight_through=cfg.straight_through,
+        use_mlp=cfg.slot_mlp,
+    )
+    return initializer, project, attention
 
-    Args:
-        feat_dim: D of the backbone features (the reconstruction target).
-        n_patches: N.
-        n_slots, slot_dim, iters, init, straight_through: the grouper (see `SlotAttention`).
-        proj_dim: width the input MLP maps features to before grouping.
-        decoder_hidden, decoder_layers: the MLP decoder.
-        proj_hidden, mlp_hidden: hidden widths of the input and slot MLPs (defaults when None).
-        patch_norm: after the channel statistics, scale each patch's feature vector to norm sqrt(D).
-        slot_mlp: keep slot attention's residual MLP.
-    """
 
-    def __init__(
-        self,
-        feat_dim: int,
-        n_patches: int,
-        n_slots: int = 8,
-        slot_dim: int = 128,
-        iters: int = 3,
-        init: str = "learned",
-        straight_through: bool = True,
-        proj_dim: int = 128,
-        decoder_hidden: int = 256,
-        decoder_layers: int = 3,
-        proj_hidden: int | None = None,
-        mlp_hidden: int | None = None,
-        patch_norm: bool = False,
-        slot_mlp: bool = True,
-    ) -> None:
+class SlotModel(nn.Module):
+    """What DINOSAUR and VIDEOSAUR share: their config, sizes and feature normalisation (the
+    channel statistics are buffers, set before training and kept in the checkpoint)."""
+
+    def __init__(self, cfg: SlotArch, feat_dim: int, n_patches: int) -> None:
         super().__init__()
-        self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
-        self.initializer = build_initializer(init, n_slots, slot_dim)
-        self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
-        self.grouper = SlotAttention(
-            proj_dim,
-            slot_dim,
-            hidden_dim=mlp_hidden,
-            iters=iters,
-            straight_through=straight_through,
-            use_mlp=slot_mlp,
-        )
-        self.decoder = MLPDecoder(slot_dim, feat_dim, (decoder_hidden,) * decoder_layers, n_patches)
+        self.cfg = cfg
+        self.n_slots, self.n_patches, self.feat_dim = cfg.n_slots, n_patches, feat_dim
         self.register_buffer("feature_mean", torch.zeros(feat_dim))
         self.register_buffer("feature_std", torch.ones(feat_dim))
-        self.patch_norm = patch_norm
+        self.patch_norm = cfg.patch_norm
 
     def normalize(self, features: torch.Tensor) -> torch.Tensor:
         """Raw backbone features -> the standardised ones the model groups and reconstructs."""
         return normalize_features(features, self.feature_mean, self.feature_std, self.patch_norm)
+
+
+class Dinosaur(SlotModel):
+    """Initializer -> input MLP -> slot attention -> MLP decoder, over (B, N, D) features.
+
+    Args:
+        cfg: the architecture (a `SlotArch`, or the whole `PretrainConfig`).
+        feat_dim: D of the backbone features (the reconstruction target).
+        n_patches: N.
+        layout: widths a released checkpoint fixes; derived from `cfg` when None.
+    """
+
+    def __init__(
+        self, cfg: SlotArch, feat_dim: int, n_patches: int, layout: Layout | None = None
+    ) -> None:
+        super().__init__(cfg, feat_dim, n_patches)
+        self.initializer, self.project, self.grouper = grouping(cfg, feat_dim, layout or Layout())
+        hidden = (cfg.decoder_hidden,) * cfg.decoder_layers
+        self.decoder = MLPDecoder(cfg.slot_dim, feat_dim, hidden, n_patches)
 
     def group(
         self,

@@ -39,6 +39,7 @@ from pipeline.slots.data import (
     split_episodes,
     upsample_masks,
 )
+from pipeline.slots.encoders import kmeans
 from pipeline.slots.metrics import entity_scores, hard_labels, random_masks
 from pipeline.slots.resume import ResumeCheckpoint, resume_folder, run_fingerprint
 from pipeline.slots.train import train
@@ -119,8 +120,6 @@ def evaluate(
     gallery: Path | None,
 ) -> dict[str, Any]:
     """Scores of learned / random / k-means / oracle masks on the picked frames (+ the gallery)."""
-    from pipeline.encoders.families.slots import kmeans
-
     if not picks:
         return {"note": "no held-out frames with segmentation: segmentation scores skipped"}
     rows, seg, truth = held_out_truth(sources, picks, backbone.preprocess)

@@ -22,6 +22,7 @@ import torch
 
 from pipeline.encoders.safe_load import load_checkpoint_file
 from pipeline.errors import UnknownNameError
+from pipeline.slots.config import Layout, SlotArch
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.videosaur import Videosaur
 
@@ -93,46 +94,48 @@ def build_released(
     proj = _linears(state, "project.mlp.")
     grouper = "corrector" if video else "grouper"
     slot_mlp = _linears(state, f"{grouper}.mlp.")  # none where slot attention has no MLP
-    common = dict(
-        feat_dim=proj[0].shape[1],
+    heads = 4 if slot_dim % 4 == 0 else 1
+    arch = dict(
         n_slots=n_slots,
         slot_dim=slot_dim,
         iters=iters,
         init=init,
-        proj_dim=proj[-1].shape[0],
-        proj_hidden=proj[0].shape[0],
-        mlp_hidden=slot_mlp[0].shape[0] if slot_mlp else None,
+        feature_dim=proj[-1].shape[0],
         slot_mlp=bool(slot_mlp),
+        predictor_heads=heads,
     )
+    widths = dict(
+        proj_hidden=proj[0].shape[0], mlp_hidden=slot_mlp[0].shape[0] if slot_mlp else None
+    )
+    feat_dim = proj[0].shape[1]
     if not video:
         dec = _linears(state, "decoder.mlp.")
-        n_patches = state["decoder.pos_emb"].shape[2]
-        model: Dinosaur | Videosaur = Dinosaur(
-            n_patches=n_patches,
-            decoder_hidden=dec[0].shape[0],
-            decoder_layers=len(dec) - 1,
-            **common,
+        cfg = SlotArch(
+            model="dinosaur", decoder_hidden=dec[0].shape[0], decoder_layers=len(dec) - 1, **arch
         )
+        n_patches = state["decoder.pos_emb"].shape[2]
+        model: Dinosaur | Videosaur = Dinosaur(cfg, feat_dim, n_patches, Layout(**widths))
         model.feat_dim = dec[-1].shape[0] - 1
     else:
         blocks = {int(m[1]) for k in state if (m := re.match(r"predictor\.blocks\.(\d+)\.", k))}
         alloc = {
             int(m[1]) for k in state if (m := re.match(r"decoder\.allocator\.blocks\.(\d+)\.", k))
         }
-        renderer = _linears(state, "decoder.renderer.")
-        heads = 4 if slot_dim % 4 == 0 else 1
-        model = Videosaur(
-            n_patches=state["decoder.pos_emb"].shape[1],
+        cfg = SlotArch(
+            model="videosaur",
             decoder_hidden=state["decoder.allocator.blocks.0.linear1.weight"].shape[0],
             allocator_layers=len(alloc),
             predictor_layers=len(blocks),
-            predictor_heads=heads,
             predictor_hidden=state["predictor.blocks.0.linear1.weight"].shape[0],
-            logit_scale=(slot_dim // heads) ** 0.5,
-            renderer_dims=tuple(w.shape[0] for w in renderer),
-            out_dim=state["decoder.output_transform.weight"].shape[0],
-            **common,
+            **arch,
         )
+        layout = Layout(
+            logit_scale=(slot_dim // heads) ** 0.5,
+            renderer_dims=tuple(w.shape[0] for w in _linears(state, "decoder.renderer.")),
+            out_dim=state["decoder.output_transform.weight"].shape[0],
+            **widths,
+        )
+        model = Videosaur(cfg, feat_dim, state["decoder.pos_emb"].shape[1], layout)
     missing = set(model.state_dict()) - set(state) - {"feature_mean", "feature_std"}
     unexpected = set(state) - set(model.state_dict())
     if missing or unexpected:

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pipeline.config import to_mapping
+from pipeline.mapping import to_mapping
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.data import ClipSampler
 from pipeline.storage import digest_json

@@ -18,8 +18,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline.errors import InputError
-from pipeline.slots.dinosaur import InputMLP, MLPDecoder, normalize_features
-from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
+from pipeline.slots.config import Layout, SlotArch
+from pipeline.slots.dinosaur import MLPDecoder, SlotModel, grouping
+from pipeline.slots.slot_attention import MLP
 
 
 class Attention(nn.Module):
@@ -156,89 +157,40 @@ def temporal_similarity_loss(logits: torch.Tensor, target: torch.Tensor) -> torc
     return -(target * logits.log_softmax(dim=-1)).sum(-1).mean()
 
 
-class Videosaur(nn.Module):
+class Videosaur(SlotModel):
     """Initializer -> input MLP -> (corrector, predictor) scanned over time -> SlotMixer decoder.
 
     The decoder's output per position is [D reconstructed features | N affinity logits to t+1].
-    Args mirror `Dinosaur`, plus the predictor and allocator shapes and the loss settings;
-    `decoder` is 'slotmixer' (the default) or 'mlp' (DINOSAUR's, per-slot alpha masks);
-    `logit_scale`, `renderer_dims` and `out_dim` let a released checkpoint's layout be rebuilt;
-    `slot_mlp` keeps the corrector's residual MLP; `predictor_norm` adds a LayerNorm on the
-    predictor's output (SAVi's post-norm predictor), so the state handed to the next frame keeps
-    its scale however long the episode.
+    Built from `cfg` (a `SlotArch` or the whole `PretrainConfig`) as `Dinosaur` is, plus the
+    predictor, the decoder (`auto` and `slotmixer`: SlotMixer; `mlp`: DINOSAUR's, per-slot alpha
+    masks) and the loss weights; `layout` rebuilds a released checkpoint's widths. With
+    `cfg.predictor_norm` a LayerNorm on the predictor's output (SAVi's post-norm predictor) keeps
+    the state handed to the next frame at its scale however long the episode.
     """
 
     def __init__(
-        self,
-        feat_dim: int,
-        n_patches: int,
-        n_slots: int = 8,
-        slot_dim: int = 128,
-        iters: int = 3,
-        init: str = "learned",
-        straight_through: bool = True,
-        proj_dim: int = 128,
-        decoder_hidden: int = 256,
-        allocator_layers: int = 2,
-        predictor_layers: int = 1,
-        predictor_hidden: int = 512,
-        predictor_heads: int = 4,
-        sim_temperature: float = 0.075,
-        featrec_weight: float = 0.1,
-        logit_scale: float | None = None,
-        proj_hidden: int | None = None,
-        mlp_hidden: int | None = None,
-        renderer_dims: tuple[int, ...] | None = None,
-        out_dim: int | None = None,
-        patch_norm: bool = False,
-        decoder: str = "slotmixer",
-        decoder_layers: int = 2,
-        slot_mlp: bool = True,
-        predictor_norm: bool = False,
+        self, cfg: SlotArch, feat_dim: int, n_patches: int, layout: Layout | None = None
     ) -> None:
-        super().__init__()
-        self.n_slots, self.n_patches, self.feat_dim = n_slots, n_patches, feat_dim
-        self.sim_temperature, self.featrec_weight = sim_temperature, featrec_weight
-        self.initializer = build_initializer(init, n_slots, slot_dim)
-        self.project = InputMLP(feat_dim, proj_dim, proj_hidden or 2 * max(feat_dim, proj_dim))
-        self.corrector = SlotAttention(
-            proj_dim,
-            slot_dim,
-            hidden_dim=mlp_hidden,
-            iters=iters,
-            straight_through=straight_through,
-            use_mlp=slot_mlp,
-        )
+        super().__init__(cfg, feat_dim, n_patches)
+        layout = layout or Layout()
+        self.sim_temperature, self.featrec_weight = cfg.sim_temperature, cfg.featrec_weight
+        self.initializer, self.project, self.corrector = grouping(cfg, feat_dim, layout)
+        s, scale = cfg.slot_dim, layout.logit_scale
         self.predictor = Transformer(
-            slot_dim, predictor_layers, predictor_heads, predictor_hidden, logit_scale=logit_scale
+            s, cfg.predictor_layers, cfg.predictor_heads, cfg.predictor_hidden, logit_scale=scale
         )
-        self.predictor_norm = nn.LayerNorm(slot_dim) if predictor_norm else nn.Identity()
-        out_dim = out_dim or feat_dim + n_patches
-        if decoder == "mlp":
-            self.decoder = MLPDecoder(
-                slot_dim, out_dim, (decoder_hidden,) * decoder_layers, n_patches
-            )
-        elif decoder == "slotmixer":
+        self.predictor_norm = nn.LayerNorm(s) if cfg.predictor_norm else nn.Identity()
+        out_dim = layout.out_dim or feat_dim + n_patches
+        if cfg.decoder == "mlp":
+            hidden = (cfg.decoder_hidden,) * cfg.decoder_layers
+            self.decoder = MLPDecoder(s, out_dim, hidden, n_patches)
+        elif cfg.decoder in ("auto", "slotmixer"):
             self.decoder = SlotMixerDecoder(
-                slot_dim,
-                out_dim,
-                slot_dim,
-                n_patches,
-                allocator_layers,
-                predictor_heads,
-                decoder_hidden,
-                logit_scale,
-                renderer_dims,
-            )
+                s, out_dim, s, n_patches, cfg.allocator_layers, cfg.predictor_heads,
+                cfg.decoder_hidden, scale, layout.renderer_dims,
+            )  # fmt: skip
         else:
-            raise InputError(f"unknown VIDEOSAUR decoder {decoder!r}; known: mlp, slotmixer")
-        self.register_buffer("feature_mean", torch.zeros(feat_dim))
-        self.register_buffer("feature_std", torch.ones(feat_dim))
-        self.patch_norm = patch_norm
-
-    def normalize(self, features: torch.Tensor) -> torch.Tensor:
-        """Raw backbone features -> the standardised ones the model groups and reconstructs."""
-        return normalize_features(features, self.feature_mean, self.feature_std, self.patch_norm)
+            raise InputError(f"unknown VIDEOSAUR decoder {cfg.decoder!r}; known: mlp, slotmixer")
 
     def step(
         self,

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.encoders.base import EncoderOptions
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.metaworld import MetaWorldEnv
 from pipeline.eval.rollout import Job, PolicyActor, run_rollouts
@@ -27,6 +27,7 @@ from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle
 from pipeline.policies.normalize import Normalizer
 from pipeline.policies.runner import PolicyRunner
+from pipeline.zoo import build_encoder
 
 SETTINGS = RenderSettings(("corner2",), 128, 128, "fast")
 TASK, STEPS, EPISODES = "drawer-open", 60, 8

@@ -56,16 +56,14 @@ def test_cached_features_vs_backbone_every_step():
 
 @pytest.mark.bench
 def test_kmeans_slot_encoder_frames_per_second():
-    import pipeline.encoders.families.slots  # noqa: F401
-    from pipeline.encoders.base import ENCODERS, EncoderOptions
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.zoo import build_encoder
 
     torch.set_num_threads(2)
     frames = np.random.default_rng(0).integers(0, 255, (BATCH, 128, 128, 3), dtype=np.uint8)
     timings = {}
     for name in ("efficientnet_lite0_dense", "kmeans_slots"):
-        import pipeline.encoders.families  # noqa: F401
-
-        encoder = ENCODERS.get(name)(EncoderOptions(image_size=224))
+        encoder = build_encoder(name, EncoderOptions(image_size=224))
         encoder.encode(frames[:4])
         started = time.perf_counter()
         encoder.encode(frames)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from pipeline.demos.reader import DemoStore
-from pipeline.demos.render import CleanScene, render_demos
+from pipeline.demos.render import render_demos
 from pipeline.demos.writer import partial_path
+from pipeline.envs.scenes import CleanScene
 from pipeline.storage import StoreError
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import pipeline.encoders.families  # noqa: F401
-from pipeline.encoders.base import ENCODERS, KINDS, EncoderOptions, build_encoder
+from pipeline.encoders.base import KINDS, EncoderOptions
+from pipeline.zoo import build_encoder, encoder_names
 
 FRAMES = np.random.default_rng(0).integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)
 SEG = np.random.default_rng(1).integers(0, 5, (2, 96, 128), dtype=np.uint8)
@@ -20,7 +20,7 @@ def run(encoder, frames):
     return encoder.encode(frames, seg)
 
 
-@pytest.fixture(scope="module", params=ENCODERS.names())
+@pytest.fixture(scope="module", params=encoder_names())
 def random_encoder(request):
     return build_encoder(request.param, EncoderOptions(random_init=True))
 

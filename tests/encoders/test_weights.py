@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-import pipeline.encoders.families  # noqa: F401
-from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.encoders.base import EncoderOptions
 from pipeline.encoders.weights import WeightsNotFound, WeightSource, resolve_weights, sha256_file
+from pipeline.zoo import build_encoder
 
 LITE0_SHA256 = "579344248a93e23026e6b78f1f6faf0bc1d282386f6c881cdbaacd49cabf77db"
 

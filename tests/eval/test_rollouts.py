@@ -10,13 +10,14 @@ import pytest
 
 from pipeline.config import EvalConfig, Params, TrainConfig
 from pipeline.demos.reader import DemoStore
-from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.encoders.base import EncoderOptions
 from pipeline.eval.evaluate import EXPERT, check_online_features, demo_settings, evaluate, jobs_for
 from pipeline.eval.rollout import ExpertActor, run_rollouts
 from pipeline.eval.workers import start_hosts
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
 from pipeline.policies.fit import fit_policy
+from pipeline.zoo import build_encoder
 
 EVAL = EvalConfig(
     conditions=("id", "lighting"),

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from pipeline.demos.reader import DemoStore
-from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.encoders.base import EncoderOptions
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
 from pipeline.storage import StoreError
+from pipeline.zoo import build_encoder
 
 OPTIONS = EncoderOptions(image_size=64)
 

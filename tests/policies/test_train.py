@@ -10,12 +10,13 @@ import torch
 
 from pipeline.config import Params, TrainConfig
 from pipeline.demos.reader import DemoStore
-from pipeline.encoders.base import EncoderOptions, build_encoder
+from pipeline.encoders.base import EncoderOptions
 from pipeline.features.encode import encode_store
 from pipeline.policies import train as train_module
 from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import fit_policy
 from pipeline.policies.text import embed_instructions
+from pipeline.zoo import build_encoder
 
 OPTIONS = EncoderOptions(image_size=64)
 TRAIN = TrainConfig(

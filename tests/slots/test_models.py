@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from pipeline.slots.checkpoint import build_model, load_checkpoint, save_checkpoint
-from pipeline.slots.config import PAPER, PretrainConfig
+from pipeline.slots.config import PAPER, PretrainConfig, SlotArch
 from pipeline.slots.dinosaur import Dinosaur
 from pipeline.slots.slot_attention import SlotAttention
 from pipeline.slots.videosaur import Videosaur, similarity_target
@@ -190,7 +190,9 @@ def test_without_the_slot_mlp_slot_attention_has_no_mlp_weights():
 
 def test_videosaur_on_single_frames_is_feature_reconstruction_alone():
     torch.manual_seed(0)
-    net = Videosaur(feat_dim=16, n_patches=9, n_slots=3, decoder="mlp", featrec_weight=2.0)
+    net = Videosaur(
+        SlotArch(model="videosaur", n_slots=3, decoder="mlp", featrec_weight=2.0), 16, 9
+    )
     loss, logs = net.loss(torch.randn(4, 1, 9, 16))
     assert torch.isfinite(loss) and logs["timesim"] == 0.0
     assert loss.item() == pytest.approx(2.0 * logs["mse"], rel=1e-6)
@@ -205,7 +207,7 @@ def test_similarity_target_rows_are_distributions():
 
 
 def test_straight_through_reaches_learned_queries(features):
-    net = Dinosaur(D, N, n_slots=K, slot_dim=S, init="learned", straight_through=True)
+    net = Dinosaur(SlotArch(n_slots=K, slot_dim=S, init="learned", straight_through=True), D, N)
     net.loss(features)[0].backward()
     assert net.initializer.slots.grad is not None and net.initializer.slots.grad.abs().sum() > 0
 
@@ -247,3 +249,11 @@ def test_paper_settings_and_unknown_keys():
         PretrainConfig, {"sources": [{"path": "a", "weight": 2}], "model": "videosaur"}
     )
     assert cfg.sources[0].weight == 2.0 and cfg.frames_per_sample == 3
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_model_takes_its_config_whole(model):
+    cfg = small(model)
+    net = build_model(cfg, D, N)
+    assert net.cfg is cfg and net.n_slots == cfg.n_slots and net.patch_norm is cfg.patch_norm
+    assert net.initializer.dim == cfg.slot_dim

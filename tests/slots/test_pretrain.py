@@ -60,7 +60,7 @@ def test_pretrain_writes_every_output(tiny_store, tmp_path, model):
 
     import numpy as np
 
-    import pipeline.encoders.families.slots  # noqa: F401
+    import pipeline.slots.encoders  # noqa: F401
     from pipeline.encoders.base import ENCODERS, EncoderOptions
 
     encoder = ENCODERS.get(model)(EncoderOptions(extra={"checkpoint": str(out)}))

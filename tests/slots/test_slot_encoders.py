@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-import pipeline.encoders.families.slots  # noqa: F401  (the families package imports it later)
 from pipeline.encoders.base import ENCODERS, EncoderOptions
-from pipeline.encoders.families.slots import GEOMETRY_DIM, NAMES, kmeans, mask_geometry
+from pipeline.slots.encoders import GEOMETRY_DIM, NAMES, kmeans, mask_geometry
 
 RNG = np.random.default_rng(0)
 FRAMES = RNG.integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)

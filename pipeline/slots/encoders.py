@@ -1,5 +1,8 @@
 """Slot encoders: k-means slots, oracle slots, our DINOSAUR*/VIDEOSAUR* and the released ones.
 
+They live with the slot models they wrap and register into the encoder registry of
+`pipeline.encoders` (`pipeline.zoo` imports this module, so every name is known there).
+
 All read a frozen backbone's patch grid (EfficientNet-Lite0 stride 16 by default) and return
 K tokens per frame plus K masks on the patch grid (`mask_shape = (K, h, w)`):
 - `kmeans_slots`: per-frame k-means of the patch features into K groups, features mask-pooled.
@@ -20,6 +23,7 @@ dim, N = h * w patches, G = GEOMETRY_DIM.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +33,12 @@ from torch import nn
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.torch_encoder import freeze
+from pipeline.encoders.weights import sha256_file
 from pipeline.errors import InputError, UnknownNameError
+from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
+from pipeline.slots.config import PAPER, PretrainConfig
+from pipeline.slots.data import build_backbone, entity_fractions, seg_to_input
+from pipeline.slots.released import load_released
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
@@ -187,8 +196,6 @@ class OracleSlots(SlotEncoder):
     def _slots(
         self, features: torch.Tensor, seg: np.ndarray | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        from pipeline.slots.data import entity_fractions, seg_to_input
-
         if seg is None:
             raise InputError(
                 "oracle_slots needs the segmentation map (render the demos with segmentation: true)"
@@ -265,8 +272,6 @@ def _geometry(options: EncoderOptions) -> bool:
 
 
 def _backbone(name: str, stride: int, size: int, options: EncoderOptions) -> Any:
-    from pipeline.slots.data import build_backbone
-
     return build_backbone(
         name, stride, size, options.extra.get("backbone_weights"), options.random_init
     )
@@ -306,33 +311,37 @@ def _checkpoint_folder(options: EncoderOptions) -> Path:
     return path.parent if path.is_file() else path
 
 
-def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
-    from pipeline.encoders.weights import sha256_file
-    from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
-    from pipeline.slots.config import PretrainConfig
-    from pipeline.slots.data import build_backbone
-
+def _learned(
+    name: str,
+    backbone: Any,
+    model: nn.Module,
+    sha: str,
+    video: bool,
+    options: EncoderOptions,
+    describe: dict[str, Any],
+) -> LearnedSlots:
+    """`LearnedSlots` with the mask source and geometry that `options.extra` asks for."""
     masks = options.extra.get("masks", "decoder")
+    return LearnedSlots(name, backbone, model, sha, video, masks, describe, _geometry(options))
+
+
+def _untrained(
+    name: str, cfg: PretrainConfig, video: bool, options: EncoderOptions, describe: dict[str, Any]
+) -> LearnedSlots:
+    """The model of `cfg` with random weights over its backbone, randomly initialised (tests)."""
+    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True)
+    model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
+    return _learned(name, backbone, model, "random-init", video, options, describe)
+
+
+def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
     if options.random_init:
         cfg = PretrainConfig(
             model="videosaur" if video else "dinosaur",
             image_size=options.image_size or DEFAULT_SIZE,
             n_slots=int(options.extra.get("slots", DEFAULT_SLOTS)),
         )
-        backbone = build_backbone(
-            cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True
-        )
-        model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
-        return LearnedSlots(
-            name,
-            backbone,
-            model,
-            "random-init",
-            video,
-            masks,
-            {"checkpoint": None},
-            _geometry(options),
-        )
+        return _untrained(name, cfg, video, options, {"checkpoint": None})
     folder = _checkpoint_folder(options)
     model, cfg, meta = load_checkpoint(folder)
     if cfg.model != ("videosaur" if video else "dinosaur"):
@@ -349,16 +358,8 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
             f"{folder} was trained on backbone weights {want['weights_sha256'][:12]}, "
             f"these are {backbone.weights_sha256[:12]}"
         )
-    return LearnedSlots(
-        name,
-        backbone,
-        model,
-        sha256_file(folder / WEIGHTS),
-        video,
-        masks,
-        {"checkpoint": str(folder)},
-        _geometry(options),
-    )
+    describe = {"checkpoint": str(folder)}
+    return _learned(name, backbone, model, sha256_file(folder / WEIGHTS), video, options, describe)
 
 
 @ENCODERS.register("dinosaur")
@@ -374,28 +375,10 @@ def videosaur(options: EncoderOptions) -> LearnedSlots:
 
 
 def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
-    from pipeline.encoders.weights import sha256_file
-    from pipeline.slots.data import build_backbone
-    from pipeline.slots.released import load_released
-
     n_slots = int(options.extra.get("slots", 7))
     if options.random_init:
-        backbone = build_backbone("dinov2_vitb14", 14, 224, random_init=True)
-        from pipeline.slots.checkpoint import build_model
-        from pipeline.slots.config import PAPER
-
-        cfg = PAPER if video else PAPER.__class__(**{**PAPER.__dict__, "model": "dinosaur"})
-        model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
-        return LearnedSlots(
-            name,
-            backbone,
-            model,
-            "random-init",
-            video,
-            options.extra.get("masks", "decoder"),
-            {},
-            _geometry(options),
-        )
+        cfg = PAPER if video else dataclasses.replace(PAPER, model="dinosaur")
+        return _untrained(name, cfg, video, options, {})
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
         raise InputError(
@@ -415,16 +398,8 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
             f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
             f"{backbone.grid[0] * backbone.grid[1]}"
         )
-    return LearnedSlots(
-        name,
-        backbone,
-        model,
-        sha256_file(path),
-        video,
-        options.extra.get("masks", "decoder"),
-        {"checkpoint": str(path), "released": True},
-        _geometry(options),
-    )
+    describe = {"checkpoint": str(path), "released": True}
+    return _learned(name, backbone, model, sha256_file(path), video, options, describe)
 
 
 @ENCODERS.register("dinosaur_dinov2")
