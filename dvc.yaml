@@ -1,3 +1,5 @@
+# Each stage's pipeline/ deps are what it imports, checked by tests/test_pipeline_smoke.py
+# (tests/stage_deps.py): a module or data path a stage uses and does not list fails that test.
 stages:
   render:
     matrix:
@@ -7,12 +9,23 @@ stages:
       --previews data/previews/${item.suite} --metrics data/metrics/render/${item.suite}.json
     deps:
       - stages/render.py
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/storage.py
-      - pipeline/seeding.py
       - pipeline/demos
       - pipeline/envs
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/encoders/__init__.py
+      - pipeline/encoders/base.py
+      - pipeline/errors.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/policies/__init__.py
+      - pipeline/policies/config.py
+      - pipeline/registry.py
+      - pipeline/seeding.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/config.py
+      - pipeline/storage.py
     params:
       - render.${item.suite}
     outs:
@@ -30,14 +43,34 @@ stages:
         --metrics data/metrics/encode/${encode.suite}/${key}.json
       deps:
         - stages/encode.py
+        - pipeline/encoders
+        - pipeline/features
+        - pipeline/__init__.py
         - pipeline/cli.py
         - pipeline/config.py
-        - pipeline/storage.py
-        - pipeline/encoders
-        - pipeline/slots        # k-means and oracle slots pool on the grid with its helpers
-        - pipeline/features
+        - pipeline/demos/__init__.py
         - pipeline/demos/reader.py
+        - pipeline/demos/schema.py
+        - pipeline/demos/windows.py
         - pipeline/demos/writer.py
+        - pipeline/errors.py
+        - pipeline/integrity.py
+        - pipeline/mapping.py
+        - pipeline/policies/__init__.py
+        - pipeline/policies/config.py
+        - pipeline/registry.py
+        - pipeline/slots/__init__.py
+        - pipeline/slots/augment.py
+        - pipeline/slots/checkpoint.py
+        - pipeline/slots/config.py
+        - pipeline/slots/data.py
+        - pipeline/slots/dinosaur.py
+        - pipeline/slots/encoders.py
+        - pipeline/slots/released.py
+        - pipeline/slots/slot_attention.py
+        - pipeline/slots/videosaur.py
+        - pipeline/storage.py
+        - pipeline/zoo.py
         - data/demos/${encode.suite}
       params:
         - encoders.${key}
@@ -59,12 +92,26 @@ stages:
       --metrics data/metrics/train/${train.suite}/${item.encoder}/${item.seed}.json
     deps:
       - stages/train.py
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
-      - pipeline/policies
+      - pipeline/demos/__init__.py
       - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
       - pipeline/demos/windows.py
-      - pipeline/features/reader.py
+      - pipeline/encoders/__init__.py
+      - pipeline/encoders/base.py
+      - pipeline/encoders/safe_load.py
+      - pipeline/encoders/weights.py
+      - pipeline/errors.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/config.py
+      - pipeline/storage.py
       - data/demos/${train.suite}
       - data/features/${train.suite}/${item.encoder}.zarr
     params:
@@ -88,11 +135,26 @@ stages:
       --metrics data/metrics/train/${train.suite}/blind/${item.seed}.json
     deps:
       - stages/train.py
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
-      - pipeline/policies
+      - pipeline/demos/__init__.py
       - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
       - pipeline/demos/windows.py
+      - pipeline/encoders/__init__.py
+      - pipeline/encoders/base.py
+      - pipeline/encoders/safe_load.py
+      - pipeline/encoders/weights.py
+      - pipeline/errors.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/config.py
+      - pipeline/storage.py
       - data/demos/${train.suite}
     params:
       - train
@@ -116,13 +178,35 @@ stages:
       --metrics data/metrics/eval/${evaluate.suite}/${item.encoder}/${item.seed}.json
     deps:
       - stages/evaluate.py
+      - pipeline/encoders
+      - pipeline/envs
+      - pipeline/eval
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
-      - pipeline/eval
-      - pipeline/envs
-      - pipeline/encoders
-      - pipeline/slots
-      - pipeline/policies
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/errors.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/seeding.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/augment.py
+      - pipeline/slots/checkpoint.py
+      - pipeline/slots/config.py
+      - pipeline/slots/data.py
+      - pipeline/slots/dinosaur.py
+      - pipeline/slots/encoders.py
+      - pipeline/slots/released.py
+      - pipeline/slots/slot_attention.py
+      - pipeline/slots/videosaur.py
+      - pipeline/storage.py
+      - pipeline/zoo.py
       - data/demos/${evaluate.suite}
       - data/features/${evaluate.suite}/${item.encoder}.zarr
       - data/models/policy/${evaluate.suite}/${item.encoder}/${item.seed}/policy
@@ -143,11 +227,35 @@ stages:
       --metrics data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json
     deps:
       - stages/evaluate.py
+      - pipeline/encoders
+      - pipeline/envs
+      - pipeline/eval
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py
-      - pipeline/eval
-      - pipeline/envs
-      - pipeline/policies
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/errors.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/seeding.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/augment.py
+      - pipeline/slots/checkpoint.py
+      - pipeline/slots/config.py
+      - pipeline/slots/data.py
+      - pipeline/slots/dinosaur.py
+      - pipeline/slots/encoders.py
+      - pipeline/slots/released.py
+      - pipeline/slots/slot_attention.py
+      - pipeline/slots/videosaur.py
+      - pipeline/storage.py
+      - pipeline/zoo.py
       - data/demos/${evaluate.suite}
       - data/models/policy/${evaluate.suite}/blind/${item.seed}/policy
     params:
@@ -163,9 +271,23 @@ stages:
       --metrics data/metrics/report.json
     deps:
       - stages/report.py
-      - pipeline/cli.py
+      - pipeline/envs
       - pipeline/report
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/encoders/__init__.py
+      - pipeline/encoders/base.py
+      - pipeline/errors.py
+      - pipeline/mapping.py
+      - pipeline/policies/__init__.py
+      - pipeline/policies/config.py
+      - pipeline/registry.py
+      - pipeline/seeding.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/config.py
       - data/eval/${evaluate.suite}
+      - data/models/slots       # the slot models' mask galleries
     params:
       - evaluate.conditions
       - render
@@ -178,7 +300,12 @@ stages:
     cmd: python stages/plots_template.py --out data/plots/template.html
     deps:
       - stages/plots_template.py
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/report/__init__.py
       - pipeline/report/plots_template.py
+      - pipeline/storage.py
     outs:
       - data/plots/template.html
 
@@ -191,15 +318,22 @@ stages:
         --cache data/cache/slots --no-progress
       deps:
         - stages/pretrain.py
+        - pipeline/encoders
         - pipeline/slots
+        - pipeline/__init__.py
+        - pipeline/cli.py
         - pipeline/config.py
-        - pipeline/encoders/families/efficientnet_lite0.py
-        - pipeline/encoders/families/dinov2.py
-        - pipeline/encoders/families/slots.py
-        - pipeline/encoders/preprocess.py
-        - pipeline/encoders/torch_encoder.py
-        - pipeline/encoders/weights.py
+        - pipeline/demos/__init__.py
         - pipeline/demos/reader.py
+        - pipeline/demos/schema.py
+        - pipeline/demos/windows.py
+        - pipeline/errors.py
+        - pipeline/integrity.py
+        - pipeline/mapping.py
+        - pipeline/policies/__init__.py
+        - pipeline/policies/config.py
+        - pipeline/registry.py
+        - pipeline/storage.py
         - data/demos/${encode.suite}
       params:
         - pretrain.${key}
@@ -217,14 +351,34 @@ stages:
         --metrics data/metrics/encode/${encode.suite}/${key}.json
       deps:
         - stages/encode.py
-        - pipeline/cli.py
-        - pipeline/config.py
-        - pipeline/storage.py
         - pipeline/encoders
         - pipeline/features
-        - pipeline/slots
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/demos/__init__.py
         - pipeline/demos/reader.py
+        - pipeline/demos/schema.py
+        - pipeline/demos/windows.py
         - pipeline/demos/writer.py
+        - pipeline/errors.py
+        - pipeline/integrity.py
+        - pipeline/mapping.py
+        - pipeline/policies/__init__.py
+        - pipeline/policies/config.py
+        - pipeline/registry.py
+        - pipeline/slots/__init__.py
+        - pipeline/slots/augment.py
+        - pipeline/slots/checkpoint.py
+        - pipeline/slots/config.py
+        - pipeline/slots/data.py
+        - pipeline/slots/dinosaur.py
+        - pipeline/slots/encoders.py
+        - pipeline/slots/released.py
+        - pipeline/slots/slot_attention.py
+        - pipeline/slots/videosaur.py
+        - pipeline/storage.py
+        - pipeline/zoo.py
         - data/demos/${encode.suite}
         - data/models/slots/${key}
       params:

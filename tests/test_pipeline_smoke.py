@@ -14,12 +14,26 @@ import yaml
 
 from pipeline.profiles import profile_path
 from tests.conftest import REPO
+from tests.stage_deps import (
+    format_gaps,
+    locked_stages,
+    missing_deps,
+    stage_runs,
+    unmatched_stages,
+)
+
+TRACER = REPO / "tests" / "tracing"  # its sitecustomize.py records imports and reads
 
 TINY = yaml.safe_load(profile_path("tiny").read_text())
 
 
-def run(args: list[str], cwd: Path) -> str:
+def run(args: list[str], cwd: Path, trace: Path | None = None) -> str:
+    """Run `args` in `cwd`; with `trace`, every Python process records what it used there."""
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    if trace is not None:
+        trace.mkdir(parents=True, exist_ok=True)
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TRACER), env.get("PYTHONPATH")]))
+        env["MANIREP_TRACE_DIR"] = str(trace)
     done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, f"{args} failed:\n{done.stdout}\n{done.stderr}"
     return done.stdout + done.stderr
@@ -50,7 +64,7 @@ def test_dvc_repro_tiny_profile(tmp_path):
     dvc = [sys.executable, "-m", "dvc"]
     run(dvc + ["remote", "add", "--local", "-f", "-d", "shared", str(tmp_path / "remote")], repo)
 
-    first = run(dvc + ["repro"], repo)
+    first = run(dvc + ["repro"], repo, trace=tmp_path / "trace")
     assert "Running stage 'render@metaworld'" in first
     assert (repo / "data/demos/metaworld/zarr.json").is_file()
     assert (repo / "data/previews/metaworld/button-press.png").is_file()
@@ -69,6 +83,8 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'evaluate@dinosaur-0'" in first
     assert "Running stage 'report'" in first
     assert (repo / "data/report/report.html").is_file()
+
+    check_stage_deps(repo, tmp_path / "trace")
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"
@@ -103,3 +119,15 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'train@dinosaur-0'" not in fourth, (
         "another encoder's chain must not rerun"
     )
+
+
+def check_stage_deps(repo: Path, trace: Path) -> None:
+    """Every `pipeline/` module a stage imported and every `data/` path it read is in its deps."""
+    runs, stages = stage_runs(trace), locked_stages(repo / "dvc.lock")
+    assert not unmatched_stages(runs, stages), "a stage ran without leaving its trace"
+    gaps = missing_deps(runs, stages)
+    assert not gaps, "dvc.yaml misses what these stages used:\n" + format_gaps(gaps)
+    # The check fails when a module a stage really imports is dropped from its deps.
+    train = stages["train@efficientnet_lite0-0"]
+    train["deps"] = [d for d in train["deps"] if d != "pipeline/storage.py"]
+    assert "pipeline/storage.py" in missing_deps(runs, stages)["train@efficientnet_lite0-0"]
