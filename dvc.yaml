@@ -291,6 +291,7 @@ stages:
     params:
       - evaluate.conditions
       - render
+      - report
     outs:
       - data/report
     metrics:

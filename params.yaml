@@ -108,3 +108,7 @@ evaluate:
   seed: 0
   aggregate: true
   check_frames: 4
+
+# The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
+report:
+  reference: efficientnet_lite0

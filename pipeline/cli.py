@@ -267,7 +267,8 @@ def report(
         render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png"
     )
     images = [gallery, *sorted(slot_galleries.glob("*/masks.png"))]
-    result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}")
+    result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}",
+                          suite, cfg.report)  # fmt: skip
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
 

@@ -187,6 +187,26 @@ class SweepConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ReportConfig:
+    """The report stage: paired comparisons against a reference encoder, bootstrap intervals."""
+
+    reference: str = "efficientnet_lite0"
+    """The encoder every other one is compared with, episode by episode."""
+    confidence: float = 0.95
+    """Level of the bootstrap intervals (differences and chart whiskers)."""
+    resamples: int = 2000
+    """Bootstrap resamples of the episodes (within each task and condition)."""
+
+    def __post_init__(self) -> None:
+        if not self.reference:
+            raise InputError("reference must name an encoder")
+        if not 0 < self.confidence < 1:
+            raise InputError(f"confidence must be between 0 and 1, got {self.confidence}")
+        if self.resamples < 100:
+            raise InputError(f"resamples must be at least 100, got {self.resamples}")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole `params.yaml`: one field per section."""
 
@@ -206,6 +226,8 @@ class Params:
     """Settings of the evaluate stages."""
     pretrain: dict[str, PretrainConfig] = dataclasses.field(default_factory=dict)
     """Slot models to pretrain on robot video (`manirep pretrain --name <key>`)."""
+    report: ReportConfig = dataclasses.field(default_factory=ReportConfig)
+    """Settings of the report stage."""
 
     def __post_init__(self) -> None:
         both = set(self.encoders) & set(self.pretrain)

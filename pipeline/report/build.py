@@ -1,7 +1,9 @@
 """The report: Markdown and a self-contained HTML page (images inlined, renders offline).
 
-Sections: generalization (Distractors / Textures / Lighting / Overall / ID), success per task in
-distribution, bar charts, the condition gallery, the slot mask galleries, rollout videos.
+Sections: generalization (Distractors / Textures / Lighting / Overall / ID), the difference of each
+encoder against a reference on paired episodes, success per task in distribution, bar charts
+(whiskers: bootstrap intervals over episodes and seeds), the condition gallery,
+the slot mask galleries, rollout videos.
 """
 
 from __future__ import annotations
@@ -16,8 +18,17 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipeline.config import ReportConfig
 from pipeline.errors import MissingInputError
-from pipeline.report.plots import bar_chart
+from pipeline.report.paired import (
+    Interval,
+    compare_to_reference,
+    comparison_metrics,
+    difference_markdown,
+    load_episodes,
+    success_intervals,
+)
+from pipeline.report.plots import bar_chart, difference_chart
 from pipeline.report.tables import (
     COLUMNS,
     environment_table,
@@ -56,10 +67,29 @@ def _md_to_html_table(md: str) -> str:
     return "\n".join(out + ["</table>"])
 
 
+def _intervals(
+    episodes: dict[str, list[dict[str, Any]]], settings: ReportConfig
+) -> tuple[dict[str, dict[str, Interval]], dict[str, dict[str, Interval]]]:
+    """encoder -> column -> interval, and encoder -> task -> interval in distribution."""
+    columns, tasks = {}, {}
+    for encoder, rows in episodes.items():
+        columns[encoder], tasks[encoder] = success_intervals(
+            rows, settings.confidence, settings.resamples
+        )
+    return columns, tasks
+
+
 def build_report(
-    eval_root: Path, out: Path, images: list[Path], title: str, suite: str = "metaworld"
+    eval_root: Path,
+    out: Path,
+    images: list[Path],
+    title: str,
+    suite: str = "metaworld",
+    settings: ReportConfig | None = None,
 ) -> dict[str, Any]:
-    """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns metrics."""
+    """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns
+    metrics. `settings` (default `ReportConfig()`) names the reference and the intervals' level."""
+    settings = settings or ReportConfig()
     summaries = load_summaries(eval_root)
     if not summaries:
         raise MissingInputError(
@@ -72,8 +102,28 @@ def build_report(
     env_columns = list(next(iter(environments.values()), {}))
     task_names = sorted({t for row in tasks.values() for t in row})
     columns = [c for c in COLUMNS if any(c in row for row in general.values())]
-    charts = [bar_chart(general, columns, out / "generalization.png", "Success under visual shifts"),
-              bar_chart(tasks, task_names, out / "per_task.png", "In-distribution success per task")]  # fmt: skip
+    episodes = load_episodes(eval_root)
+    column_ci, task_ci = _intervals(episodes, settings)
+    level, ref = settings.confidence, settings.reference
+    charts = [
+        bar_chart(general, columns, out / "generalization.png", "Success under visual shifts",
+                  column_ci, level),
+        bar_chart(tasks, task_names, out / "per_task.png", "In-distribution success per task",
+                  task_ci, level),
+    ]  # fmt: skip
+    paired = compare_to_reference(episodes, ref, level, settings.resamples)
+    heading = f"Difference vs {ref} on paired episodes ({level:.0%} paired bootstrap interval)"
+    if paired is None:
+        note = f"No episodes of the reference encoder {ref} under {eval_root}: no comparison."
+        paired_md, paired_html = [note], [f"<p>{html.escape(note)}</p>"]
+    else:
+        note = (f"Encoder minus {ref} success [interval]; P = P(encoder > {ref}) + 0.5 P(tie) over "
+                "paired episodes (same task, condition, rollout seed, policy seed); bold: the "
+                "interval excludes 0.")  # fmt: skip
+        table_md = difference_markdown(paired, columns)
+        charts.append(difference_chart(paired, columns, out / "difference.png", ref, level))
+        paired_md = [note, "", table_md]
+        paired_html = [f"<p>{html.escape(note)}</p>", _md_to_html_table(table_md)]
     kept = []
     for image in (i for i in images if i.is_file()):
         same_name = sum(i.name == image.name for i in images) > 1
@@ -82,16 +132,17 @@ def build_report(
             shutil.copyfile(image, kept[-1])
     videos = [Path(os.path.relpath(v, out)) for v in sorted(eval_root.glob("*/*/videos/*.mp4"))]
     seeds = sorted({len(runs) for runs in summaries.values()})
-    episodes = {
+    id_episodes = {
         r["encoder"]: r["conditions"].get("id", {}).get("episodes")
         for runs in summaries.values()
         for r in runs[:1]
     }
     header = (f"{date.today().isoformat()}, {_machine()}; {seeds[-1]} seed(s) per encoder, "
-              f"{max(v or 0 for v in episodes.values())} in-distribution episodes per seed")  # fmt: skip
+              f"{max(v or 0 for v in id_episodes.values())} in-distribution episodes per seed")  # fmt: skip
     md = [f"# {title}", "", header, "", "## Success per environment, in distribution (mean ± std over seeds)",
           "", markdown(environments, env_columns), "", "## Generalization (mean ± std over seeds)", "",
-          markdown(general, columns), "", "## In-distribution success per task", "",
+          markdown(general, columns), "", f"## {heading}", "", *paired_md, "",
+          "## In-distribution success per task", "",
           markdown(tasks, task_names), ""]  # fmt: skip
     md += [f"![{p.stem}]({p.name})" for p in charts + kept]
     md += ["", "## Rollout videos", ""] + [
@@ -102,6 +153,7 @@ def build_report(
             "<h2>Success per environment, in distribution (mean ± std over seeds)</h2>",
             _md_to_html_table(markdown(environments, env_columns)),
             "<h2>Generalization (mean ± std over seeds)</h2>", _md_to_html_table(markdown(general, columns)),
+            f"<h2>{html.escape(heading)}</h2>", *paired_html,
             "<h2>In-distribution success per task</h2>", _md_to_html_table(markdown(tasks, task_names))]  # fmt: skip
     body += [f"<h3>{html.escape(p.stem)}</h3>{_inline_png(p)}" for p in charts + kept]
     body += (
@@ -112,8 +164,12 @@ def build_report(
     style = "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}"
     (out / "report.html").write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
                                      f"<style>{style}</style></head><body>{''.join(body)}</body></html>")  # fmt: skip
-    metrics = {
+    metrics: dict[str, Any] = {
         encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()
     }
+    metrics["difference_vs_reference"] = {"reference": ref, "confidence": level} | (
+        {"skipped": "no episodes of the reference"} if paired is None
+        else {"encoders": comparison_metrics(paired)}
+    )  # fmt: skip
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

@@ -1,4 +1,5 @@
-"""Bar charts with error bars (mean +/- std over seeds) per encoder and table column."""
+"""Bar charts per encoder and table column, with bootstrap interval whiskers, and the paired
+differences against a reference encoder."""
 
 from __future__ import annotations
 
@@ -10,33 +11,95 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pipeline.report.paired import Comparison, Interval  # noqa: E402
+
+
+def _save(fig: plt.Figure, out: Path) -> Path:
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def _whiskers(mean: float, interval: Interval | None) -> tuple[float, float]:
+    """(below, above) whisker lengths; 0 where there is no interval."""
+    if interval is None or np.isnan(mean):
+        return 0.0, 0.0
+    return max(0.0, mean - interval.lo), max(0.0, interval.hi - mean)
+
+
+def _color(row: Comparison | None) -> str:
+    """Green above 0, red below, gray where the interval holds 0."""
+    if row is not None and row.difference.lo > 0:
+        return "tab:green"
+    if row is not None and row.difference.hi < 0:
+        return "tab:red"
+    return "tab:gray"
+
 
 def bar_chart(
-    table: dict[str, dict[str, tuple[float, float]]], columns: list[str], out: Path, title: str
+    table: dict[str, dict[str, tuple[float, float]]],
+    columns: list[str],
+    out: Path,
+    title: str,
+    intervals: dict[str, dict[str, Interval]] | None = None,
+    confidence: float = 0.95,
 ) -> Path:
-    """Grouped bars: one group per column, one bar per encoder."""
+    """Grouped bars: one group per column, one bar per encoder (the table's mean); whiskers are
+    `intervals` (bootstrap over episodes and seeds), absent for encoders without episodes."""
+    intervals = intervals or {}
     encoders = list(table)
     width = 0.8 / max(1, len(encoders))
     fig, ax = plt.subplots(figsize=(3.4 + 1.4 * len(columns), 3.6))
     x = np.arange(len(columns))
     for i, encoder in enumerate(encoders):
         means = [table[encoder].get(c, (np.nan, 0))[0] for c in columns]
-        stds = [table[encoder].get(c, (np.nan, 0))[1] for c in columns]
-        ax.bar(
-            x + (i - (len(encoders) - 1) / 2) * width,
-            means,
-            width,
-            yerr=stds,
-            capsize=3,
-            label=encoder,
-        )
+        own = intervals.get(encoder, {})
+        err = np.array(
+            [_whiskers(m, own.get(c)) for m, c in zip(means, columns, strict=True)]
+        ).T  # (2, columns)
+        ax.bar(x + (i - (len(encoders) - 1) / 2) * width, means, width, yerr=err, capsize=3,
+               label=encoder)  # fmt: skip
     ax.set_xticks(x, columns)
     ax.set_ylim(0, 1.05)
-    ax.set_ylabel("success rate")
-    ax.set_title(title)
+    ax.set_ylabel(f"success rate ({confidence:.0%} bootstrap CI)")
+    ax.set_title(f"{title}\nwhiskers: {confidence:.0%} bootstrap interval over episodes and seeds",
+                 fontsize=9)  # fmt: skip
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
+
+
+def difference_chart(
+    table: dict[str, dict[str, Comparison]],
+    columns: list[str],
+    out: Path,
+    reference: str,
+    confidence: float = 0.95,
+) -> Path:
+    """One panel per column: a horizontal bar per encoder (its success minus the reference's on
+    paired episodes) with the paired interval as whiskers."""
+    encoders = list(table)
+    fig, axes = plt.subplots(
+        1, len(columns), figsize=(1.6 + 2.4 * len(columns), 1.8 + 0.35 * len(encoders)),
+        sharey=True, squeeze=False,
+    )  # fmt: skip
+    y = np.arange(len(encoders))
+    for ax, column in zip(axes[0], columns, strict=True):
+        rows = [table[e].get(column) for e in encoders]
+        values = [r.difference.value if r else np.nan for r in rows]
+        err = np.array(
+            [_whiskers(v, r.difference if r else None) for v, r in zip(values, rows, strict=True)]
+        ).T
+        colors = [_color(r) for r in rows]
+        ax.barh(y, values, xerr=err, capsize=3, color=colors)
+        ax.axvline(0, color="black", lw=0.8)
+        ax.set_title(column, fontsize=9)
+        ax.set_xlabel("Δ success", fontsize=8)
+    axes[0][0].set_yticks(y, encoders, fontsize=8)
+    axes[0][0].invert_yaxis()
+    fig.suptitle(
+        f"Success minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)",
+        fontsize=9,
+    )
+    return _save(fig, out)

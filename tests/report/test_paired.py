@@ -1,0 +1,133 @@
+"""Paired bootstrap differences against a reference, intervals, and the report's new table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.config import ReportConfig
+from pipeline.errors import InputError
+from pipeline.report.build import build_report
+from pipeline.report.paired import (
+    compare_to_reference,
+    pair_up,
+    paired_differences,
+    stratified_bootstrap,
+)
+
+CONDITIONS = ("id", "distractors-easy", "textures", "lighting")
+
+
+def rows(encoder, success, tasks=("a", "b"), conditions=CONDITIONS, seeds=(0, 1), n=10):
+    """Episode rows in the evaluate stage's layout; success(task, condition, seed, i) -> bool."""
+    return [
+        {"task": t, "index": i, "seed": 100 + i, "condition": c, "condition_value": f"{c}-{i}",
+         "success": bool(success(t, c, s, i)), "steps": 5, "seconds": 0.1,
+         "encoder": encoder, "policy_seed": s}
+        for t in tasks for c in conditions for s in seeds for i in range(n)
+    ]  # fmt: skip
+
+
+def test_paired_bootstrap_covers_a_known_difference():
+    rng = np.random.default_rng(1234)
+    hits = 0
+    for _ in range(200):
+        # the reference succeeds with p=0.5, the encoder with p=0.65: a difference of 0.15
+        u = {key: rng.random() for key in [(t, c, s, i) for t in "ab" for c in CONDITIONS
+                                            for s in (0, 1) for i in range(15)]}  # fmt: skip
+        ref = rows("ref", lambda *k, u=u: u[k] < 0.5, n=15)
+        enc = rows("enc", lambda *k, u=u: u[k] < 0.65, n=15)
+        found = paired_differences(
+            pair_up("enc", enc, "ref", ref), 0.95, 400, seed=int(rng.integers(1 << 30))
+        )
+        interval = found["ID"].difference
+        hits += interval.lo <= 0.15 <= interval.hi
+    assert 0.88 <= hits / 200 <= 0.99
+
+
+def test_paired_intervals_are_narrower_on_correlated_outcomes():
+    rng = np.random.default_rng(0)
+    latent = rng.random(400)
+    x, y = (latent < 0.6).astype(float), (latent < 0.5).astype(float)  # strongly correlated
+    w = {"all": np.ones(1)}
+    paired = stratified_bootstrap([x - y], w, 0.95, 2000, np.random.default_rng(1))["all"]
+    a = stratified_bootstrap([x], w, 0.95, 2000, np.random.default_rng(2))["all"]
+    b = stratified_bootstrap([y], w, 0.95, 2000, np.random.default_rng(3))["all"]
+    unpaired_half_width = 1.96 * np.hypot((a.hi - a.lo) / 3.92, (b.hi - b.lo) / 3.92)
+    assert paired.value == pytest.approx(0.1, abs=0.05)
+    assert (paired.hi - paired.lo) / 2 < 0.6 * unpaired_half_width
+
+
+def test_columns_weight_conditions_and_tasks_as_the_tables_do():
+    ref = rows("ref", lambda t, c, s, i: False)
+    enc = rows("enc", lambda t, c, s, i: c == "textures" or (c == "id" and t == "a"))
+    found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 200)
+    assert found["ID"].difference.value == pytest.approx(0.5)
+    assert found["Textures"].difference.value == pytest.approx(1.0)
+    assert found["Overall"].difference.value == pytest.approx(1 / 3)
+    assert found["Textures"].p_improvement == pytest.approx(1.0)
+    assert found["Distractors"].p_improvement == pytest.approx(0.5)  # all ties
+    assert found["Textures"].excludes_zero and not found["Distractors"].excludes_zero
+
+
+def test_unpaired_episodes_are_refused():
+    ref = rows("ref", lambda *k: True, seeds=(0,))
+    enc = rows("enc", lambda *k: True, seeds=(0, 1))
+    with pytest.raises(InputError, match=r"80 of enc's 160 episodes have no ref episode.*e\.g\."):
+        compare_to_reference({"ref": ref, "enc": enc}, "ref", 0.95, 200)
+    redrawn = [{**r, "condition_value": "other"} for r in rows("enc", lambda *k: True, seeds=(0,))]
+    with pytest.raises(InputError, match="another scene"):
+        pair_up("enc", redrawn, "ref", ref)
+    assert compare_to_reference({"enc": enc}, "ref", 0.95, 200) is None
+
+
+def test_report_config_is_checked():
+    with pytest.raises(InputError, match="confidence"):
+        ReportConfig(confidence=1.5)
+    with pytest.raises(InputError, match="resamples"):
+        ReportConfig(resamples=10)
+
+
+def write_eval(root, encoder, seed, episodes):
+    folder = root / encoder / str(seed)
+    folder.mkdir(parents=True)
+    pq.write_table(pa.Table.from_pylist(episodes), folder / "episodes.parquet")
+    conditions = {}
+    for c in CONDITIONS:
+        picked = [r for r in episodes if r["condition"] == c]
+        per_task = {
+            t: float(np.mean([r["success"] for r in picked if r["task"] == t])) for t in "ab"
+        }
+        conditions[c] = {"success": float(np.mean(list(per_task.values()))), "per_task": per_task,
+                         "episodes": len(picked), "ci95": [0, 1]}  # fmt: skip
+    (folder / "summary.json").write_text(json.dumps({"encoder": encoder, "seed": seed,
+                                                     "conditions": conditions}))  # fmt: skip
+
+
+def test_report_builds_the_difference_table(tmp_path):
+    root = tmp_path / "eval"
+    for seed in (0, 1):
+        write_eval(root, "global", seed, rows("global", lambda t, c, s, i: i < 3, seeds=(seed,)))
+        write_eval(root, "slots", seed, rows("slots", lambda t, c, s, i: i < 9, seeds=(seed,)))
+    settings = ReportConfig(reference="global", resamples=200)
+    metrics = build_report(root, tmp_path / "report", [], "test", settings=settings)
+    slots = metrics["difference_vs_reference"]["encoders"]["slots"]
+    assert slots["ID"]["difference"] == pytest.approx(0.6) and slots["ID"]["lo"] > 0
+    assert slots["ID"]["p_improvement"] == pytest.approx(0.8)
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "## Difference vs global on paired episodes" in md
+    assert "| slots | **+0.60 [" in md and "P=0.80**" in md
+    assert "## Generalization (mean ± std over seeds)" in md  # the paper's table stays
+    assert "![difference](difference.png)" in md
+    assert (tmp_path / "report" / "generalization.png").is_file()
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert "<b>+0.60 [" in html
+    skipped = build_report(root, tmp_path / "r2", [], "test", settings=ReportConfig("blind"))
+    assert skipped["difference_vs_reference"]["skipped"]
+    assert (
+        "No episodes of the reference encoder blind" in (tmp_path / "r2" / "report.md").read_text()
+    )
