@@ -123,3 +123,5 @@ evaluate:
   seed: 0
   aggregate: true
   check_frames: 4
+# paired differences against the global DINOv2 vector
+report: {reference: dinov2_vitb14}

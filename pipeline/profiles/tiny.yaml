@@ -49,3 +49,4 @@ pretrain:
     log_every: 2
     score_every: 2
     crop_views: 1
+report: {reference: efficientnet_lite0}
