@@ -226,6 +226,12 @@ def written_atomically(npy: Path, shape: tuple[int, ...]) -> Iterator[np.ndarray
     part.rename(npy)
 
 
+def _made_from(meta: dict[str, Any], sources: list[VideoSource], backbone: FeatureBackbone) -> bool:
+    """Whether a cache's metadata names these sources and this backbone in full."""
+    want = json.loads(json.dumps(backbone.describe()))
+    return meta.get("sources") == [s.fingerprint for s in sources] and meta.get("backbone") == want
+
+
 def _rebuild(npy: Path) -> str:
     return f"delete {npy} (a cache) and rerun: the next run rebuilds it"
 
@@ -303,7 +309,8 @@ class FeatureCache:
         npy, meta_path = folder / f"{key}.npy", folder / f"{key}.json"
         if npy.is_file() and meta_path.is_file() and has_checksums(npy):
             meta = json.loads(meta_path.read_text())
-            return cls(load_checked_npy(npy, _rebuild(npy)), meta["offsets"], meta)
+            if _made_from(meta, sources, backbone):  # the key is short: check what it stands for
+                return cls(load_checked_npy(npy, _rebuild(npy)), meta["offsets"], meta)
         from tqdm.auto import tqdm
 
         folder.mkdir(parents=True, exist_ok=True)

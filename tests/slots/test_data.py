@@ -147,3 +147,21 @@ def test_lerobot_source_reads_frames_and_episodes(tmp_path, storage):
     error = np.abs(got - np.stack(written[2:6])).mean()
     assert got.shape == (4, 64, 64, 3) and error <= (0 if storage == "image" else 40)
     assert source.seg(slice(0, 1)) is None
+
+
+def test_a_cache_is_reused_only_when_its_metadata_names_the_same_inputs(
+    tiny_store, backbone, tmp_path
+):
+    import json
+
+    source = DemoSource(tiny_store, "corner2")
+    FeatureCache.build([source], backbone, tmp_path, batch=16, progress=False)
+    npy = next(tmp_path.glob("*.npy"))
+    built = npy.stat().st_mtime_ns
+    FeatureCache.build([source], backbone, tmp_path, progress=False)
+    assert npy.stat().st_mtime_ns == built  # a hit: nothing recomputed
+    meta_path = npy.with_suffix(".json")
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "backbone": {**meta["backbone"], "grid": [1, 1]}}))
+    rebuilt = FeatureCache.build([source], backbone, tmp_path, progress=False)
+    assert npy.stat().st_mtime_ns != built and rebuilt.meta["backbone"] == meta["backbone"]
