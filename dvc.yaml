@@ -316,7 +316,7 @@ stages:
       cmd: >-
         python stages/pretrain.py --name ${key} --demos data/demos/${encode.suite}
         --out data/models/slots/${key} --metrics data/metrics/pretrain/${key}.json
-        --cache data/cache/slots --no-progress
+        --cache data/cache/slots
       deps:
         - stages/pretrain.py
         - pipeline/encoders
