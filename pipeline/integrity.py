@@ -66,10 +66,16 @@ class StoreContext:
     tasks: np.ndarray
 
     @classmethod
+    def of(cls, path: Path, attrs: dict[str, Any], episodes: dict[str, np.ndarray]) -> StoreContext:
+        """The context of a store whose episode table is already read."""
+        return cls(path, attrs, episodes["start"], episodes["length"], episodes["task"])
+
+    @classmethod
     def open(cls, path: Path, attrs: dict[str, Any]) -> StoreContext:
+        """The context of a store, reading its episode table."""
         table = pq.read_table(path / "episodes.parquet", columns=["start", "length", "task"])
         columns = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
-        return cls(path, attrs, columns["start"], columns["length"], columns["task"])
+        return cls.of(path, attrs, columns)
 
     def describe(self, array: str, frames: range, problem: str = "is damaged in") -> str:
         """'<store>: array <name> is damaged in frames a-b (episodes, tasks); rebuild: <cmd>'."""
@@ -125,13 +131,18 @@ def shard_files(array: zarr.Array) -> list[tuple[range, str]]:
             for s in range(0, array.shape[0], step)]  # fmt: skip
 
 
-def check_shards_present(path: Path, names: list[str], context: StoreContext) -> None:
+def missing_shards(group: zarr.Group, path: Path, names: list[str]) -> list[tuple[str, range]]:
+    """(array, frames) of every shard file that an array of its shape must have and lacks."""
+    return [(name, frames) for name in names for frames, key in shard_files(group[name])
+            if not (path / name / key).is_file()]  # fmt: skip
+
+
+def check_shards_present(group: zarr.Group, names: list[str], context: StoreContext) -> None:
     """Fail on open when a shard file of any array is missing (it would read back as zeros)."""
-    group = zarr.open_group(path, mode="r")
-    for name in names:
-        for frames, key in shard_files(group[name]):
-            if not (path / name / key).is_file():
-                raise StoreIntegrityError(context.describe(name, frames, MISSING))
+    missing = missing_shards(group, context.path, names)
+    if missing:
+        name, frames = missing[0]
+        raise StoreIntegrityError(context.describe(name, frames, MISSING))
 
 
 @dataclass
@@ -158,13 +169,15 @@ def verify_store(path: str | Path, progress: bool = False) -> VerifyReport:
     context = StoreContext.open(path, attrs)
     report = VerifyReport(path)
     names = list(attrs.get("arrays", []))
+    missing = missing_shards(group, path, names)
     for name in tqdm(names, desc=f"verify {path.name}", disable=not progress):
         array = group[name]
         report.arrays += 1
+        lost = [frames for lost_name, frames in missing if lost_name == name]
+        report.damaged += [context.describe(name, frames, MISSING) for frames in lost]
         bad: list[range] = []
-        for frames, key in shard_files(array):
-            if not (path / name / key).is_file():
-                report.damaged.append(context.describe(name, frames, MISSING))
+        for frames, _ in shard_files(array):
+            if frames in lost:
                 continue
             for start in range(frames.start, frames.stop, array.chunks[0]):
                 chunk = range(start, min(start + array.chunks[0], frames.stop))

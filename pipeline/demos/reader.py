@@ -39,12 +39,12 @@ class DemoStore:
             if have != want:
                 raise storage.StoreError(f"{self.path}: {key} is {have!r}, expected {want!r}")
         self._group = zarr.open_group(self.path, mode="r")
-        self._context = StoreContext.open(self.path, self.attrs)
-        check_shards_present(self.path, self.array_names(), self._context)
         table = pq.read_table(self.path / "episodes.parquet")
         self.episodes: dict[str, np.ndarray] = {
             name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names
         }
+        self._context = StoreContext.of(self.path, self.attrs, self.episodes)
+        check_shards_present(self._group, self.array_names(), self._context)
 
     @property
     def fingerprint(self) -> str:

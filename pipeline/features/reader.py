@@ -60,12 +60,12 @@ class FeatureStore:
                 f"not from the expected {expect_source[:12]}; re-run the encode stage"
             )
         self._group = zarr.open_group(self.path, mode="r")
-        self._context = StoreContext.open(self.path, self.attrs)
-        check_shards_present(self.path, list(self.attrs["arrays"]), self._context)
         table = pq.read_table(self.path / "episodes.parquet")
         self.episodes = {
             n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names
         }
+        self._context = StoreContext.of(self.path, self.attrs, self.episodes)
+        check_shards_present(self._group, list(self.attrs["arrays"]), self._context)
 
     @property
     def source(self) -> str:

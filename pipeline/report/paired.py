@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from pipeline.errors import InputError
-from pipeline.report.tables import COLUMNS, column_of
+from pipeline.report.tables import COLUMNS, column_of, markdown_grid
 
 Key = tuple[str, str, int, int]  # task, condition, rollout seed, policy seed
 Stratum = tuple[str, str]  # task, condition
@@ -214,18 +214,15 @@ def compare_to_reference(
 
 def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[str]) -> str:
     """A Markdown table of `difference [lo, hi]; P=p` cells, bold where the interval excludes 0."""
-    lines = ["| encoder | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
-    for encoder, row in table.items():
-        cells = []
-        for c in columns:
-            if c not in row:
-                cells.append("")
-                continue
-            d = row[c].difference
-            text = f"{d.value:+.2f} [{d.lo:+.2f}, {d.hi:+.2f}]; P={row[c].p_improvement:.2f}"
-            cells.append(f"**{text}**" if row[c].excludes_zero else text)
-        lines.append(f"| {encoder} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+
+    def cell(row: dict[str, Comparison], c: str) -> str:
+        if c not in row:
+            return ""
+        d = row[c].difference
+        text = f"{d.value:+.2f} [{d.lo:+.2f}, {d.hi:+.2f}]; P={row[c].p_improvement:.2f}"
+        return f"**{text}**" if row[c].excludes_zero else text
+
+    return markdown_grid({e: [cell(r, c) for c in columns] for e, r in table.items()}, columns)
 
 
 def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any]:

@@ -99,6 +99,13 @@ def per_task_table(
     return table
 
 
+def markdown_grid(cells: dict[str, list[str]], columns: list[str], first: str = "encoder") -> str:
+    """A Markdown table: one row per key of `cells`, its texts under `columns`."""
+    lines = [f"| {first} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    lines += [f"| {name} | " + " | ".join(row) + " |" for name, row in cells.items()]
+    return "\n".join(lines)
+
+
 def markdown(
     table: dict[str, dict[str, tuple[float, float]]], columns: list[str], first: str = "encoder"
 ) -> str:
@@ -106,15 +113,14 @@ def markdown(
     best = {
         c: max((row[c][0] for row in table.values() if c in row), default=None) for c in columns
     }
-    lines = [f"| {first} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
-    for name, row in table.items():
-        cells = []
-        for c in columns:
-            if c not in row:
-                cells.append("")
-                continue
-            mean, std = row[c]
-            text = f"{mean:.2f}" if np.isnan(std) else f"{mean:.2f} ± {std:.2f}"
-            cells.append(f"**{text}**" if row[c][0] == best[c] else text)
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+
+    def cell(row: dict[str, tuple[float, float]], c: str) -> str:
+        if c not in row:
+            return ""
+        mean, std = row[c]
+        text = f"{mean:.2f}" if np.isnan(std) else f"{mean:.2f} ± {std:.2f}"
+        return f"**{text}**" if mean == best[c] else text
+
+    return markdown_grid(
+        {n: [cell(r, c) for c in columns] for n, r in table.items()}, columns, first
+    )
