@@ -143,8 +143,15 @@ def encode(
     store = DemoStore(demos or Path("data/demos") / suite)
     built = build_encoder(family, options)
     out = out or Path("data/features") / suite / f"{encoder}.zarr"
-    summary = encode_store(store, built, options, out, cfg.encode.batch_size,
-                           cfg.encode.threads, overwrite, progress)  # fmt: skip
+    e = cfg.encode
+    episodes_by = None
+    if e.backend == "ray":
+        from pipeline.scale.ray_encode import ray_episodes
+
+        episodes_by = ray_episodes(store.path, family, options, e.batch_size, e.threads,
+                                   e.workers, e.ray_address)  # fmt: skip
+    summary = encode_store(store, built, options, out, e.batch_size, e.threads, overwrite,
+                           progress, episodes_by)  # fmt: skip
     typer.echo(f"{encoder} ({built.kind}, tokens {built.token_shape}): {summary.frames} frames "
                f"at {summary.as_dict()['frames_per_second']} frames/s -> {out}")  # fmt: skip
     write_metrics(metrics, summary.as_dict())

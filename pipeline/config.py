@@ -16,6 +16,7 @@ from pipeline.encoders.base import EncoderOptions
 from pipeline.errors import ConfigError, InputError
 from pipeline.mapping import check_positive, describe, from_mapping, to_mapping
 from pipeline.policies.config import TrainConfig
+from pipeline.scale.ray_cluster import check_backend
 from pipeline.slots.config import PretrainConfig
 
 __all__ = [
@@ -120,13 +121,21 @@ class EncodeConfig:
     batch_size: int = 32
     """Frames per forward pass."""
     threads: int = 0
-    """torch CPU threads; 0 uses every core."""
+    """torch CPU threads; 0 uses every core (with `backend: ray`, threads per worker, 0 = 1)."""
+    backend: str = "local"
+    """`local`: this process; `ray`: episodes spread over Ray actors, one frozen encoder each."""
+    workers: int = 2
+    """Ray actors (`backend: ray`); each takes one GPU where the cluster has them, else one CPU."""
+    ray_address: str = ""
+    """Ray cluster to join; '' uses `RAY_ADDRESS`, else starts a local one."""
 
     def __post_init__(self) -> None:
         if self.batch_size <= 0:
             raise InputError(f"batch_size must be positive, got {self.batch_size}")
         if self.threads < 0:
             raise InputError(f"threads must be >= 0, got {self.threads}")
+        check_backend(self.backend)
+        check_positive(self, ("workers",))
 
 
 DEFAULT_CONDITIONS = ("id", "distractors-easy", "distractors-hard", "textures", "lighting")
@@ -156,10 +165,21 @@ class EvalConfig:
     """Temporal aggregation of overlapping action chunks."""
     check_frames: int = 4
     """Frames of a replayed demonstration whose online features must equal the stored ones."""
+    threads: int = 0
+    """torch CPU threads of the encoder and policy; 0 keeps torch's default (with `backend: ray`,
+    threads per actor, 0 = 1)."""
+    backend: str = "local"
+    """`local`: envs in `workers` processes, encoder and policy here; `ray`: each wave of `envs`
+    episodes is run whole (envs, encoder, policy) by one of `workers` Ray actors."""
+    ray_address: str = ""
+    """Ray cluster to join; '' uses `RAY_ADDRESS`, else starts a local one."""
 
     def __post_init__(self) -> None:
         check_positive(self, ("episodes_per_task", "horizon", "envs"))
-        for name in ("workers", "videos_per_condition", "check_frames"):
+        check_backend(self.backend)
+        if self.backend == "ray" and self.workers < 1:
+            raise InputError("backend ray needs workers >= 1 (the number of Ray actors)")
+        for name in ("workers", "videos_per_condition", "check_frames", "threads"):
             if getattr(self, name) < 0:
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.conditions or len(set(self.conditions)) != len(self.conditions):

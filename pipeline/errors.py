@@ -49,3 +49,7 @@ class WeightsNotFound(ManirepError, FileNotFoundError):
 
 class RunFailed(ManirepError, RuntimeError):
     """A run that cannot go on (a non-finite loss, features that differ from the stored ones)."""
+
+
+class BackendError(ManirepError, RuntimeError):
+    """A scale-out engine (Ray, torchrun) not installed, not answering, or that lost a worker."""

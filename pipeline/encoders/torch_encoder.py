@@ -45,19 +45,27 @@ class TorchEncoder:
         self.preprocess = preprocess
         self.weights_sha256 = weights_sha256
         self.dtype = dtype
+        self.device = torch.device("cpu")
         self.preprocessing: dict[str, Any] = {**preprocess.describe(), "dtype": dtype}
+
+    def to(self, device: str | torch.device) -> TorchEncoder:
+        """Run the network on `device` (e.g. the GPU a Ray actor was given); tokens come back
+        to the CPU as float32 either way."""
+        self.device = torch.device(device)
+        self.network.to(self.device)
+        return self
 
     def reset(self, n_streams: int) -> None:
         """Stateless: nothing to clear."""
 
     def _autocast(self) -> contextlib.AbstractContextManager:
         if self.dtype == "bfloat16":
-            return torch.autocast("cpu", dtype=torch.bfloat16)
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
     def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
         """(B, H, W, 3) uint8 -> (B, N, D) float32."""
-        x = self.preprocess(frames)
+        x = self.preprocess(frames).to(self.device)
         with torch.inference_mode(), self._autocast():
             tokens = self.network(x)
-        return tokens.float().numpy()
+        return tokens.float().cpu().numpy()

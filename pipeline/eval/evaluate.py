@@ -24,61 +24,22 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import torch
 
 from pipeline.config import EvalConfig, Params
 from pipeline.demos.reader import DemoStore
-from pipeline.encoders.base import FrozenEncoder
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import build_condition
-from pipeline.errors import OutputExistsError, RunFailed
+from pipeline.errors import OutputExistsError
+from pipeline.eval.actors import EXPERT, build_actor, demo_settings
 from pipeline.eval.metrics import summarize
-from pipeline.eval.rollout import Actor, ExpertActor, Job, PolicyActor, run_rollouts
+from pipeline.eval.rollout import Actor, Episode, Job, run_rollouts
 from pipeline.eval.video import write_video
-from pipeline.eval.workers import EnvHost, start_hosts
-from pipeline.features.reader import FeatureStore
+from pipeline.eval.workers import start_hosts
 from pipeline.mapping import to_mapping
-from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import BLIND, policy_dir
-from pipeline.policies.runner import PolicyRunner
 from pipeline.seeding import seed_for
 from pipeline.storage import digest_json
-from pipeline.zoo import build_encoder
-
-EXPERT = "expert"
-
-
-def demo_settings(demos: DemoStore) -> RenderSettings:
-    """The cameras, size and quality the demonstrations were rendered with."""
-    r = demos.request
-    return RenderSettings(tuple(r["cameras"]), *r["resolution"], r["quality"], r["segmentation"])
-
-
-def check_online_features(
-    encoder: FrozenEncoder, demos: DemoStore, features: FeatureStore, frames: int
-) -> float:
-    """Replay demonstration 0's seed under its condition; the largest |online - stored| feature
-    difference over its first `frames` frames (stored features are float16)."""
-    if frames == 0:
-        return 0.0
-    r = demos.request
-    host = EnvHost(r["condition"], r["pool"], demo_settings(demos))
-    try:
-        obs, _ = host.reset(str(demos.episodes["task"][0]), int(demos.episodes["seed"][0]))
-        encoder.reset(1)
-        worst, start = 0.0, int(demos.episodes["start"][0])
-        for t in range(min(frames, int(demos.episodes["length"][0]))):
-            for camera in demos.cameras:
-                seg = obs.seg[camera][None] if encoder.needs_segmentation else None
-                online = encoder.encode(obs.frames[camera][None], seg).astype(np.float16)
-                stored = features.tokens(camera)[start + t]
-                worst = max(
-                    worst,
-                    float(np.abs(online[0].astype(np.float32) - stored.astype(np.float32)).max()),
-                )
-            obs = host.step(None)  # the demonstration was the expert's
-        return worst
-    finally:
-        host.close()
 
 
 def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig) -> list[Job]:
@@ -136,36 +97,30 @@ def load_condition(parts: Path, condition: str) -> tuple[list[dict], dict] | Non
     return table.to_pylist(), json.loads(table.schema.metadata[b"timings"])
 
 
-def build_actor(
-    params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None
-) -> tuple[Actor, dict]:
-    """The actor of `encoder_name` (a trained policy, `blind`, or `expert`) and its check result."""
-    if encoder_name == EXPERT:
-        return ExpertActor(), {}
-    suite = params.evaluate.suite
-    # an unknown encoder name fails here, listing the known ones, before any checkpoint is read
-    family, options = params.encoder_options(encoder_name) if encoder_name != BLIND else ("", None)
-    bundle = load_checkpoint(policy or policy_dir(suite, encoder_name, seed) / "policy")
-    runner = PolicyRunner(bundle, aggregate=params.evaluate.aggregate)
-    if encoder_name == BLIND:
-        return PolicyActor(runner, None, demos.cameras), {}
-    encoder = build_encoder(family, options)
-    attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
-             "weights_sha256": encoder.weights_sha256}  # fmt: skip
-    bundle.check_features(attrs)
-    features = (
-        FeatureStore(Path("data/features") / suite / f"{encoder_name}.zarr")
-        if policy is None
-        else None
-    )
-    check = {}
-    if features is not None:
-        worst = check_online_features(encoder, demos, features, params.evaluate.check_frames)
-        if worst > 5e-2:
-            raise RunFailed(f"online features differ from the stored ones by {worst:.3g}: the "
-                            "rollout encoder does not see what the encode stage saw")  # fmt: skip
-        check = {"online_vs_stored_max_abs": worst}
-    return PolicyActor(runner, encoder, demos.cameras), check
+def roll_condition(
+    cfg: EvalConfig,
+    condition: str,
+    settings: RenderSettings,
+    demos: DemoStore,
+    actor: Actor,
+    instructions: dict[str, str],
+    remote: Any = None,
+    progress: bool = True,
+) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
+    """Every rollout of one condition: envs in local workers driven from here, or whole waves on
+    the `RayRollouts` actors `remote`; the same episodes either way."""
+    pool = "train" if condition == "id" else "eval"
+    jobs, camera = jobs_for(demos.tasks, cfg), demos.cameras[0]
+    if remote is not None:
+        return remote.run(condition, pool, settings, jobs, instructions, cfg.horizon, cfg.envs,
+                          cfg.videos_per_condition, camera, progress)  # fmt: skip
+    hosts = start_hosts(cfg.workers, cfg.envs, condition, pool, settings)
+    try:
+        return run_rollouts(hosts, jobs, actor, instructions, cfg.horizon, condition,
+                            cfg.videos_per_condition, camera, progress)  # fmt: skip
+    finally:
+        for host in hosts:
+            host.close()
 
 
 def evaluate(
@@ -186,6 +141,8 @@ def evaluate(
         )
     for condition in cfg.conditions:
         build_condition(condition)  # an unknown name fails here, before any rollout runs
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
     demos = DemoStore(demos_path or Path("data/demos") / cfg.suite)
     actor, check = build_actor(params, encoder_name, seed, demos, policy)
     settings = demo_settings(demos)
@@ -196,30 +153,32 @@ def evaluate(
     instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
     parts = condition_parts(out, evaluation_request(params, encoder_name, seed, demos, policy))
     rows, timings = [], {}
-    for condition in cfg.conditions:
-        finished = load_condition(parts, condition)
-        if finished is not None:
-            rows += finished[0]
-            timings[condition] = finished[1]
-            continue
-        hosts = start_hosts(
-            cfg.workers, cfg.envs, condition, "train" if condition == "id" else "eval", settings
-        )
-        try:
+    remote = None
+    try:
+        for condition in cfg.conditions:
+            finished = load_condition(parts, condition)
+            if finished is not None:
+                rows += finished[0]
+                timings[condition] = finished[1]
+                continue
+            if cfg.backend == "ray" and remote is None:
+                from pipeline.scale.ray_rollouts import RayRollouts
+
+                remote = RayRollouts(params, encoder_name, seed, demos.path, policy)
             started = time.perf_counter()
-            episodes, videos, times = run_rollouts(
-                hosts, jobs_for(demos.tasks, cfg), actor, instructions, cfg.horizon, condition,
-                cfg.videos_per_condition, demos.cameras[0], progress,
-            )  # fmt: skip
-        finally:
-            for host in hosts:
-                host.close()
-        timings[condition] = {**times, "total": time.perf_counter() - started,
-                              "steps": int(sum(e.steps for e in episodes))}  # fmt: skip
-        rows += [asdict(e) for e in episodes]
-        for episode, clip in videos:
-            write_video(parts / "videos" / f"{condition}-{episode.task}-{episode.index}.mp4", clip)
-        save_condition(parts, condition, [asdict(e) for e in episodes], timings[condition])
+            episodes, videos, times = roll_condition(
+                cfg, condition, settings, demos, actor, instructions, remote, progress
+            )
+            timings[condition] = {**times, "total": time.perf_counter() - started,
+                                  "steps": int(sum(e.steps for e in episodes))}  # fmt: skip
+            rows += [asdict(e) for e in episodes]
+            for episode, clip in videos:
+                name = f"{condition}-{episode.task}-{episode.index}.mp4"
+                write_video(parts / "videos" / name, clip)
+            save_condition(parts, condition, [asdict(e) for e in episodes], timings[condition])
+    finally:
+        if remote is not None:
+            remote.close()
     out.mkdir(parents=True, exist_ok=True)
     for clip in sorted((parts / "videos").glob("*.mp4")):
         (out / "videos").mkdir(exist_ok=True)

@@ -9,6 +9,7 @@ Shape legend: L episode length, B batch, N tokens, D dim.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,24 @@ def encode_frames(
     return np.concatenate(tokens), (np.concatenate(masks) if with_masks else None)
 
 
+EpisodeEncoder = Callable[[list[int]], Iterable[dict[str, np.ndarray]]]
+"""Episode numbers -> each one's arrays (`tokens/<camera>`, `masks/<camera>`), in that order."""
+
+
+def local_episodes(
+    demos: DemoStore, encoder: FrozenEncoder, batch_size: int
+) -> EpisodeEncoder:
+    """The episodes encoded one after another in this process."""
+    with_masks = getattr(encoder, "mask_shape", None) is not None
+
+    def run(episodes: list[int]) -> Iterator[dict[str, np.ndarray]]:
+        for episode in episodes:
+            window = demos.episode_slice(episode)
+            yield encode_episode(demos, encoder, window, batch_size, with_masks)
+
+    return run
+
+
 def encode_store(
     demos: DemoStore,
     encoder: FrozenEncoder,
@@ -90,8 +109,13 @@ def encode_store(
     threads: int = 0,
     overwrite: bool = False,
     progress: bool = True,
+    episodes_by: EpisodeEncoder | None = None,
 ) -> EncodeSummary:
-    """Encode every frame of every camera of `demos` with `encoder` into a feature store at `out`."""
+    """Encode every frame of every camera of `demos` with `encoder` into a feature store at `out`.
+
+    `episodes_by` computes the arrays of the episodes still to do (default: in this process; see
+    `pipeline.scale.ray_encode` for Ray actors); this process alone writes the store, in episode
+    order, so the store is the same whichever computes them."""
     if batch_size <= 0:
         raise InputError(f"batch_size must be positive, got {batch_size}")
     if threads > 0:
@@ -109,11 +133,10 @@ def encode_store(
     frames_before, encoded, started = writer.frames, 0, time.perf_counter()
     bar = tqdm(total=demos.n_frames, initial=frames_before, unit="frame", desc=f"encode {encoder.name}",
                disable=not progress)  # fmt: skip
-    for episode in range(demos.n_episodes):
-        if episode in done:
-            continue
+    pending = [e for e in range(demos.n_episodes) if e not in done]
+    episodes_by = episodes_by or local_episodes(demos, encoder, batch_size)
+    for episode, arrays_of in zip(pending, episodes_by(pending), strict=True):
         window = demos.episode_slice(episode)
-        arrays_of = _encode_episode(demos, encoder, window, batch_size, mask_shape is not None)
         row = {
             k: _plain(v[episode]) for k, v in demos.episodes.items() if k not in ("start", "length")
         }
@@ -127,9 +150,10 @@ def encode_store(
     return EncodeSummary(len(writer.rows), encoded, writer.frames - frames_before, seconds)
 
 
-def _encode_episode(
+def encode_episode(
     demos: DemoStore, encoder: FrozenEncoder, window: slice, batch_size: int, with_masks: bool
 ) -> dict[str, np.ndarray]:
+    """One episode's float16 tokens (and masks) per camera."""
     out = {}
     for camera in demos.cameras:
         frames = demos.array(f"frames/{camera}")[window]

@@ -23,6 +23,7 @@ from pipeline.mapping import check_positive
 
 MODELS = ("dinosaur", "videosaur")
 BACKBONES = ("efficientnet_lite0", "dinov2_vitb14")
+FEATURE_CACHE = ("auto", "always", "never")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,8 +152,9 @@ class Layout:
 
 @dataclasses.dataclass(frozen=True)
 class PretrainConfig(SlotArch):
-    """Pretraining of one slot model on cached frozen-backbone features of robot video: the
-    model's `SlotArch` (handed whole to the model and kept in its checkpoint) and the rest."""
+    """Pretraining of one slot model on frozen-backbone features of robot video (cached or
+    streamed): the model's `SlotArch` (handed whole to the model and kept in its checkpoint) and
+    the rest."""
 
     backbone: Literal["efficientnet_lite0", "dinov2_vitb14"] = "efficientnet_lite0"
     """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14)."""
@@ -208,7 +210,15 @@ class PretrainConfig(SlotArch):
     """Steps between held-out FG-ARI / mBO scores of the learned masks in the curve (0: only at the
     end); a multiple of `log_every`. Scoring does not change the training."""
     cache_batch: int = 32
-    """Frames per backbone forward pass when building the feature cache."""
+    """Frames per backbone forward pass, building the feature cache or streaming features."""
+    feature_cache: Literal["auto", "always", "never"] = "auto"
+    """Where training reads backbone features from: `always` a float16 cache on disk of every
+    frame and crop view, built once (refused when its estimated size, frames x N x D x 2 bytes x
+    (1 + crop_views), is over `cache_limit_gb`); `never` the sources, decoding and running the
+    backbone on each batch's frames (nothing on disk; for paper-scale video); `auto` the cache
+    when its estimate is within `cache_limit_gb`, else streamed."""
+    cache_limit_gb: float = 20.0
+    """Largest feature cache (GB, 1e9 bytes) that `auto` and `always` build."""
     crop_views: int = 0
     """Extra random-crop views per episode cached for training (0: none): with a fixed camera they
     move the scene around the image so slots cannot bind to fixed regions (see augment.py)."""
@@ -227,8 +237,13 @@ class PretrainConfig(SlotArch):
             "log_every",
             "checkpoint_every",
             "cache_batch",
+            "cache_limit_gb",
         )
         check_positive(self, positive)
+        if self.feature_cache not in FEATURE_CACHE:
+            raise InputError(
+                f"feature_cache must be one of {list(FEATURE_CACHE)}, got {self.feature_cache!r}"
+            )
         if self.score_every < 0 or self.score_every % self.log_every:
             raise InputError(
                 f"score_every must be 0 or a multiple of log_every ({self.log_every}), "

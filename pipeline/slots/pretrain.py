@@ -1,4 +1,7 @@
-"""The pretrain job: cache backbone features of robot video, fit a slot model, score its masks.
+"""The pretrain job: backbone features of robot video, a slot model fit on them, its masks scored.
+
+The features come from a disk cache of every frame (`FeatureCache`) or, for video too large to
+cache (`feature_cache`, `cache_limit_gb`), straight from the sources (`StreamedFeatures`).
 
 Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `checkpoint.py`),
 `loss.csv` / `loss.json` (the curve, for `dvc plots`), with `score_every` also `scores.csv` /
@@ -17,6 +20,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +34,7 @@ from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.data import (
     ClipSampler,
+    FeatureBackbone,
     FeatureCache,
     VideoSource,
     build_backbone,
@@ -42,6 +47,13 @@ from pipeline.slots.data import (
 from pipeline.slots.encoders import kmeans
 from pipeline.slots.metrics import entity_scores, hard_labels, random_masks
 from pipeline.slots.resume import ResumeCheckpoint, resume_folder, run_fingerprint
+from pipeline.slots.stream import (
+    Features,
+    StreamedClipSampler,
+    StreamedFeatures,
+    cache_estimate_gb,
+    use_cache,
+)
 from pipeline.slots.train import train
 
 GALLERY_ROWS = 6
@@ -63,7 +75,7 @@ Pick = tuple[int, int, int, int]
 
 
 def eval_rows(
-    sources: list[VideoSource], held: list[np.ndarray], cache: FeatureCache, n: int
+    sources: list[VideoSource], held: list[np.ndarray], cache: Features, n: int
 ) -> list[Pick]:
     """Up to `n` segmented held-out frames, evenly spread."""
     rows = []
@@ -80,7 +92,7 @@ def eval_rows(
 
 
 def _learned_masks(
-    model: torch.nn.Module, cfg: PretrainConfig, cache: FeatureCache, picks: list[Pick]
+    model: torch.nn.Module, cfg: PretrainConfig, cache: Features, picks: list[Pick]
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Decoder and grouping masks (F, K, N) of the picked frames, made as the slot encoder makes
     them: DINOSAUR per frame; VIDEOSAUR streamed over each frame's episode from its first frame,
@@ -113,7 +125,7 @@ def held_out_truth(
 def evaluate(
     model: torch.nn.Module,
     cfg: PretrainConfig,
-    cache: FeatureCache,
+    cache: Features,
     backbone: Any,
     sources: list[VideoSource],
     picks: list[Pick],
@@ -158,7 +170,7 @@ def evaluate(
 
 def held_out_scorer(
     cfg: PretrainConfig,
-    cache: FeatureCache,
+    cache: Features,
     backbone: Any,
     sources: list[VideoSource],
     picks: list[Pick],
@@ -242,6 +254,38 @@ def train_image_then_clips(
     return curve, cfg.steps / seconds if seconds > 0 else 0.0
 
 
+def open_features(
+    cfg: PretrainConfig,
+    sources: list[VideoSource],
+    backbone: FeatureBackbone,
+    crops: CropViews,
+    folder: Path,
+    progress: bool,
+) -> tuple[Features, dict[str, Any]]:
+    """The features training reads, cached in `folder` or streamed as `cfg.feature_cache` and
+    the cache's estimated size decide (refused before any work when `always` is over the limit),
+    and for the metrics which it is and the estimate."""
+    frames = sum(int(s.lengths.sum()) for s in sources)
+    patches = backbone.grid[0] * backbone.grid[1]
+    estimate = cache_estimate_gb(frames, patches, backbone.dim, crops.count)
+    cached = use_cache(cfg.feature_cache, estimate, cfg.cache_limit_gb)
+    how = f"cached in {folder}" if cached else "streamed from the sources (no cache on disk)"
+    print(
+        f"pretrain: features {how}; the cache would take {estimate:.3g} GB "
+        f"(feature_cache {cfg.feature_cache!r}, cache_limit_gb {cfg.cache_limit_gb:g})",
+        file=sys.stderr,
+        flush=True,
+    )
+    if cached:
+        features = FeatureCache.build(sources, backbone, folder, cfg.cache_batch, progress, crops)
+    else:
+        features = StreamedFeatures(sources, backbone, cfg.cache_batch, crops)
+    return features, {
+        "features": "cached" if cached else "streamed",
+        "cache_estimate_gb": round(estimate, 6),
+    }
+
+
 def pretrain(
     cfg: PretrainConfig,
     out: Path,
@@ -255,8 +299,8 @@ def pretrain(
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
     crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
-    cache = FeatureCache.build(sources, backbone, cache_dir or out.parent / ".feature-cache",
-                               cfg.cache_batch, progress, crops)  # fmt: skip
+    folder = cache_dir or out.parent / ".feature-cache"
+    cache, storage = open_features(cfg, sources, backbone, crops, folder, progress)
     splits = [split_episodes(len(s.starts), cfg.holdout_fraction, cfg.seed) for s in sources]
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)
@@ -274,12 +318,13 @@ def pretrain(
         )
         model.feature_mean, model.feature_std = cache.channel_stats(sub)
     step = cfg.frame_step if cfg.model == "videosaur" else 1
-    sampler = ClipSampler(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
+    sampling = StreamedClipSampler if isinstance(cache, StreamedFeatures) else ClipSampler
+    sampler = sampling(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)
     picks = eval_rows(sources, held_eps, cache, cfg.eval_frames)
     score = held_out_scorer(cfg, cache, backbone, sources, picks) if cfg.score_every else None
     fingerprint = run_fingerprint(cfg, FeatureCache.key(sources, backbone))
     if cfg.image_steps:
-        frames = ClipSampler(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
+        frames = sampling(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
         checkpoint = ResumeCheckpoint(resume_folder(out), fingerprint, [frames, sampler])
         fit = train_image_then_clips(model, frames, sampler, cfg, progress, score, checkpoint)
     else:
@@ -299,6 +344,7 @@ def pretrain(
         "final_loss": last["loss"],
         "final_mask_max": last["mask_max"],
         "cache_frames": len(cache.features),
+        **storage,
         "sources": [s.name for s in sources],
         **scores,
     }

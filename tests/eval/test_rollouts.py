@@ -11,7 +11,8 @@ import pytest
 from pipeline.config import EvalConfig, Params, TrainConfig
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import EncoderOptions
-from pipeline.eval.evaluate import EXPERT, check_online_features, demo_settings, evaluate, jobs_for
+from pipeline.eval.actors import EXPERT, check_online_features, demo_settings
+from pipeline.eval.evaluate import evaluate, jobs_for
 from pipeline.eval.rollout import ExpertActor, run_rollouts
 from pipeline.eval.workers import start_hosts
 from pipeline.features.encode import encode_store

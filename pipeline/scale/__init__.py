@@ -1,0 +1,1 @@
+"""Scale-out on existing engines: Ray for encode and rollouts, torchrun for training."""
