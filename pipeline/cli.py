@@ -176,12 +176,22 @@ def train(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing trained policy.")] = False,
     progress: ProgressOption = True,
 ) -> None:
-    """Train a BAKU-style policy from cached features (resumes an interrupted run)."""
+    """Train a BAKU-style policy from cached features (resumes an interrupted run).
+
+    With `train.launcher: torchrun` this command starts itself again under torchrun with
+    `train.nproc` data-parallel processes; rank 0 writes the policy, log and metrics."""
     from pipeline.config import load_params
     from pipeline.policies.fit import fit_policy
+    from pipeline.scale.distributed import check_world, init_from_env, relaunch, under_torchrun
 
     cfg = load_params(params)
-    result = fit_policy(cfg, encoder, seed, demos, features, out, overwrite, progress)
+    if cfg.train.launcher == "torchrun" and not under_torchrun():
+        check_world(cfg.train.nproc, cfg.train.batch_size)
+        raise typer.Exit(relaunch(cfg.train.nproc, sys.argv))
+    dist = init_from_env()
+    result = fit_policy(cfg, encoder, seed, demos, features, out, overwrite, progress, dist)
+    if not dist.main:
+        return
     typer.echo(f"{encoder} seed {seed}: train loss {result['train_loss']:.4f}, val loss "
                f"{result['val_loss']:.4f}, {result['samples_per_second']:.0f} samples/s")  # fmt: skip
     write_metrics(metrics, result)

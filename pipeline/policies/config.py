@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from pipeline.errors import InputError
+from pipeline.scale.distributed import LAUNCHERS
 from pipeline.mapping import check_positive
 
 
@@ -83,13 +84,23 @@ class TrainConfig(TrainSettings, BakuArch):
     text_model: str = "all-MiniLM-L6-v2"
     """Sentence embedding model of the instructions (any Hugging Face text model)."""
     threads: int = 0
-    """torch CPU threads; 0 uses every core."""
+    """torch CPU threads; 0 uses every core (under torchrun: the cores shared among the ranks)."""
+    launcher: str = "python"
+    """`python`: one process; `torchrun`: `nproc` data-parallel processes (DDP; gloo on CPUs,
+    NCCL on GPUs), started by the stage itself, so `dvc repro` stays the only command."""
+    nproc: int = 1
+    """Processes under `launcher: torchrun` (at most the machine's GPUs, else its cores)."""
 
     def __post_init__(self) -> None:
         BakuArch.__post_init__(self)
         TrainSettings.__post_init__(self)
         if self.threads < 0:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
+        if self.launcher not in LAUNCHERS:
+            raise InputError(f"launcher must be one of {list(LAUNCHERS)}, got {self.launcher!r}")
+        if self.nproc < 1 or (self.launcher == "python" and self.nproc != 1):
+            raise InputError(f"nproc must be 1 with launcher python and >= 1 with torchrun, got "
+                             f"{self.nproc} with {self.launcher}")  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)

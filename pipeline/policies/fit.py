@@ -6,6 +6,7 @@ baseline that says how much vision contributes.
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from pipeline.policies.config import BakuConfig, TrainSettings
 from pipeline.policies.data import load_policy_data
 from pipeline.policies.text import embed_instructions
 from pipeline.policies.train import train_policy
+from pipeline.scale.distributed import Dist
 
 BLIND = "blind"
 
@@ -38,12 +40,15 @@ def fit_policy(
     out: Path | None = None,
     overwrite: bool = False,
     progress: bool = True,
+    dist: Dist = Dist(),
 ) -> dict[str, Any]:
-    """Train the policy of (`encoder`, `seed`) as the `train` section says; returns its metrics."""
+    """Train the policy of (`encoder`, `seed`) as the `train` section says; returns its metrics.
+
+    Under torchrun (`dist` from `init_from_env`) every rank calls this; rank 0 writes."""
     t = cfg.train
     family = BLIND if encoder == BLIND else cfg.encoder_options(encoder)[0]
-    if t.threads:
-        torch.set_num_threads(t.threads)
+    if t.threads or dist.active:
+        torch.set_num_threads(t.threads or max(1, (os.cpu_count() or 1) // dist.world))
     store = DemoStore(demos or Path("data/demos") / t.suite)
     feature_store = None
     if encoder != BLIND:
@@ -51,8 +56,9 @@ def fit_policy(
                                      expect_encoder={"name": family}, expect_source=store.fingerprint)  # fmt: skip
     data = load_policy_data(store, feature_store)
     out = out or policy_dir(t.suite, encoder, seed)
-    if overwrite and out.exists():
+    if overwrite and out.exists() and dist.main:
         shutil.rmtree(out)
+    dist.barrier()
     encoder_attrs = {} if feature_store is None else {k: feature_store.encoder[k] for k in
                                                      ("name", "kind", "token_shape", "weights_sha256")}  # fmt: skip
     kind = BLIND if feature_store is None else feature_store.kind
@@ -66,7 +72,8 @@ def fit_policy(
     settings = from_fields(TrainSettings, t)
     work = out.parent / f".{out.name}.resume"
     metrics = train_policy(
-        data, arch, settings, seed, embeddings, encoder_attrs, out, work, progress
+        data, arch, settings, seed, embeddings, encoder_attrs, out, work, progress, dist
     )
-    shutil.rmtree(work, ignore_errors=True)
-    return {"encoder": encoder, "seed": seed, **metrics}
+    if dist.main:
+        shutil.rmtree(work, ignore_errors=True)
+    return {"encoder": encoder, "seed": seed, "processes": dist.world, **metrics}

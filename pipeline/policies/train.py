@@ -3,7 +3,8 @@
 The run keeps `<work>/last/` (model and optimizer state) every `checkpoint_every` steps, resumes
 from it when the request is the same, and writes `<out>/policy/` (the final checkpoint) and
 `<out>/log.csv` (step, train and validation loss) for DVC plots. A non-finite loss
-stops the run with a message and leaves the last good checkpoint in place.
+stops the run with a message and leaves the last good checkpoint in place. Under torchrun each
+rank trains on its slice of every batch (see `pipeline.scale.distributed`) and rank 0 writes.
 Shape legend: B batch, H history, C chunk, A action.
 """
 
@@ -29,6 +30,7 @@ from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_che
 from pipeline.policies.config import BakuConfig, TrainSettings
 from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
 from pipeline.policies.normalize import Normalizer
+from pipeline.scale.distributed import Dist, ddp, shard
 from pipeline.storage import digest_json
 
 
@@ -36,10 +38,13 @@ class NonFiniteLoss(RunFailed):
     """The training loss became NaN or infinite."""
 
 
-def masked_mse(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Mean squared error over valid (B, H, C) entries of (B, H, C, A) chunks."""
+def masked_mse(
+    pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, count: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Mean squared error over valid (B, H, C) entries of (B, H, C, A) chunks; divided by `count`
+    valid entries when given (those of the whole batch, when this is one rank's slice)."""
     err = ((pred - target) ** 2).mean(-1)
-    return (err * valid).sum() / valid.sum().clamp(min=1)
+    return (err * valid).sum() / (valid.sum() if count is None else count).clamp(min=1)
 
 
 def learning_rate(step: int, s: TrainSettings) -> float:
@@ -56,9 +61,11 @@ def evaluate_loss(model: BakuPolicy, sampler: BatchSampler, batch_size: int) -> 
         return float("nan")
     model.eval()
     total, count = 0.0, 0
+    device = next(model.parameters()).device
     with torch.inference_mode():
         for start in range(0, len(sampler), batch_size):
             b = sampler.batch(np.arange(start, min(start + batch_size, len(sampler))))
+            b = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in b.items()}
             pred = model(b.get("tokens"), b["proprio"], b["task"])
             n = b["valid"].sum().item()
             total += masked_mse(pred, b["target"], b["valid"]).item() * n
@@ -77,6 +84,7 @@ def train_policy(
     out: Path,
     work: Path,
     progress: bool = True,
+    dist: Dist = Dist(),
 ) -> dict[str, float]:
     """Train and write `<out>/policy` and `<out>/log.csv`; returns final metrics.
 
@@ -111,9 +119,13 @@ def train_policy(
                            "val_episodes": val_eps.tolist()})  # fmt: skip
     if (out / "policy").exists():
         raise OutputExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
-    work.mkdir(parents=True, exist_ok=True)
+    if dist.main:
+        work.mkdir(parents=True, exist_ok=True)
+    dist.barrier()
     step, log = _resume(work, request, model, optim)
-    bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step", disable=not progress)
+    net = ddp(model, dist)
+    bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step",
+               disable=not (progress and dist.main))  # fmt: skip
     wait = compute = 0.0
     model.train()
     try:
@@ -125,38 +137,40 @@ def train_policy(
             t1 = time.perf_counter()
             for group in optim.param_groups:
                 group["lr"] = learning_rate(step, settings)
-            loss = masked_mse(
-                model(batch.get("tokens"), batch["proprio"], batch["task"]),
-                batch["target"],
-                batch["valid"],
-            )
+            count, part = batch["valid"].sum().to(dist.device), shard(batch, dist)
+            pred = net(part.get("tokens"), part["proprio"], part["task"])
+            # DDP averages over ranks: scaled by the world, the slices' sums make the batch's mean
+            loss = masked_mse(pred, part["target"], part["valid"], count) * dist.world
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            loss = dist.mean(loss)
             if not torch.isfinite(loss):
                 raise NonFiniteLoss(
                     f"loss became {loss.item()} at step {step}; the last good checkpoint is "
                     f"{work / 'last'} (lower lr, check the features for NaNs)"
                 )
-            optim.zero_grad(set_to_none=True)
-            loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             optim.step()
             wait, compute = wait + t1 - t0, compute + time.perf_counter() - t1
             step += 1
             row = {"step": step, "train_loss": loss.item(), "val_loss": ""}
-            if step % settings.eval_every == 0 or step == settings.steps:
+            if dist.main and (step % settings.eval_every == 0 or step == settings.steps):
                 row["val_loss"] = evaluate_loss(model, val_set, 256)
                 bar.set_postfix(loss=f"{loss.item():.4f}", val=f"{row['val_loss']:.4f}")
             log.append(row)
-            if step % settings.checkpoint_every == 0:
+            if dist.main and step % settings.checkpoint_every == 0:
                 _save_last(work, bundle, optim, step, log)
             bar.update(1)
     except NonFiniteLoss:
         bar.close()
         raise
     bar.close()
-    _save_last(work, bundle, optim, step, log)
-    out.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out / "policy", bundle)
-    shutil.copyfile(work / "last" / "log.csv", out / "log.csv")
+    if dist.main:
+        _save_last(work, bundle, optim, step, log)
+        out.mkdir(parents=True, exist_ok=True)
+        save_checkpoint(out / "policy", bundle)
+        shutil.copyfile(work / "last" / "log.csv", out / "log.csv")
+    dist.barrier()
     val = [r["val_loss"] for r in log if r["val_loss"] != ""]
     return {"steps": step, "train_loss": float(np.mean([r["train_loss"] for r in log[-50:]])),
             "val_loss": float(val[-1]) if val else float("nan"),
