@@ -434,12 +434,22 @@ def pretrain(
     ),
     progress: ProgressOption = True,
 ) -> None:
-    """Pretrain a slot model (DINOSAUR / VIDEOSAUR) on cached backbone features of robot video."""
+    """Pretrain a slot model (DINOSAUR / VIDEOSAUR) on backbone features of robot video.
+
+    With `launcher: torchrun` in the section this command starts itself again under torchrun with
+    `nproc` data-parallel processes; rank 0 writes the checkpoint, curves and metrics."""
     from pipeline.config import pretrain_section
+    from pipeline.scale.distributed import check_world, init_from_env, relaunch, under_torchrun
     from pipeline.slots.pretrain import pretrain as run
 
     cfg = pretrain_section(params, name)
-    result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress)
+    if cfg.launcher == "torchrun" and not under_torchrun():
+        check_world(cfg.nproc, cfg.batch_size)
+        raise typer.Exit(relaunch(cfg.nproc, sys.argv))
+    dist = init_from_env()
+    result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress, dist)
+    if not dist.main:
+        return
     learned, kmeans = result.get("learned", {}), result.get("kmeans", {})
     typer.echo(
         f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "

@@ -47,6 +47,16 @@ class Dist:
         if self.active:
             tdist.barrier()
 
+    def mean_logs(self, logs: dict[str, float]) -> dict[str, float]:
+        """Every float of `logs` averaged over ranks (itself alone)."""
+        if not self.active:
+            return logs
+        keys = list(logs)  # every rank logs the same keys in the same order
+        values = torch.tensor([float(logs[k]) for k in keys], dtype=torch.float64)
+        values = values.to(self.device)
+        tdist.all_reduce(values)
+        return {k: float(v) / self.world for k, v in zip(keys, values.tolist(), strict=True)}
+
     def mean(self, value: torch.Tensor) -> torch.Tensor:
         """The mean of a scalar over ranks (itself alone)."""
         if not self.active:
@@ -92,6 +102,14 @@ def shard(batch: dict[str, Any], dist: Dist) -> dict[str, Any]:
     return out
 
 
+def shard_rows(batch: torch.Tensor, dist: Dist) -> torch.Tensor:
+    """This rank's contiguous slice of a (B, ...) tensor, on its device."""
+    if not dist.active:
+        return batch
+    per = len(batch) // dist.world
+    return batch[dist.rank * per : (dist.rank + 1) * per].to(dist.device)
+
+
 def check_world(nproc: int, batch_size: int) -> None:
     """nproc within this machine's devices (GPUs, else cores) and dividing the batch."""
     devices = torch.cuda.device_count() or os.cpu_count() or 1
@@ -115,10 +133,24 @@ def relaunch(nproc: int, argv: list[str]) -> int:
         raise BackendError(f"could not start torchrun: {error}") from None
 
 
-def ddp(model: torch.nn.Module, dist: Dist) -> torch.nn.Module:
-    """`model` on this rank's device, wrapped in DistributedDataParallel when there are ranks."""
+def ddp(model: torch.nn.Module, dist: Dist, find_unused: bool = False) -> torch.nn.Module:
+    """`model` on this rank's device, wrapped in DistributedDataParallel when there are ranks
+    (`find_unused`: for models some of whose parameters a phase leaves out of the loss)."""
     if not dist.active:
         return model
     model.to(dist.device)
     ids = [torch.device(dist.device).index] if dist.device.startswith("cuda") else None
-    return torch.nn.parallel.DistributedDataParallel(model, device_ids=ids)
+    return torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=ids, find_unused_parameters=find_unused
+    )
+
+
+class LossOf(torch.nn.Module):
+    """`model.loss(batch)` as a forward pass, so DistributedDataParallel can wrap it."""
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, batch: torch.Tensor) -> Any:
+        return self.model.loss(batch)

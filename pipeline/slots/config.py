@@ -201,6 +201,11 @@ class PretrainConfig(SlotArch):
     """Seed of initialisation, splits and batches."""
     threads: int = 1
     """torch CPU threads for training (the machine is shared); 0 uses every core."""
+    launcher: Literal["python", "torchrun"] = "python"
+    """`python`: one process; `torchrun`: `nproc` data-parallel processes (DDP), started by the
+    stage itself. The resume checkpoint is shared: a run may go on under another `nproc`."""
+    nproc: int = 1
+    """Processes under `launcher: torchrun`; must divide `batch_size`."""
     log_every: int = 25
     """Steps between loss-curve rows."""
     checkpoint_every: int = 500
@@ -229,6 +234,7 @@ class PretrainConfig(SlotArch):
         super().__post_init__()
         positive = (
             "image_size",
+            "nproc",
             "eval_frames",
             "clip_len",
             "frame_step",

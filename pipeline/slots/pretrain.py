@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import InputError
+from pipeline.scale.distributed import Dist
 from pipeline.slots.augment import CropViews
 from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
@@ -230,6 +231,7 @@ def train_image_then_clips(
     progress: bool,
     score: Callable[[torch.nn.Module], dict[str, float]] | None,
     checkpoint: ResumeCheckpoint | None = None,
+    dist: Dist = Dist(),
 ) -> tuple[list[dict[str, float]], float]:
     """VIDEOSAUR's image phase, then its clips: two runs of `train`, each with a fresh optimiser.
 
@@ -246,8 +248,8 @@ def train_image_then_clips(
     video = dataclasses.replace(
         cfg, steps=cfg.steps - cfg.image_steps, lr=cfg.clip_lr or cfg.lr, image_steps=0, clip_lr=0.0
     )
-    first, image_rate = train(model, frames.sample, image, progress, score, checkpoint, 0)
-    second, clip_rate = train(model, clips.sample, video, progress, score, checkpoint, 1)
+    first, image_rate = train(model, frames.sample, image, progress, score, checkpoint, 0, dist)
+    second, clip_rate = train(model, clips.sample, video, progress, score, checkpoint, 1, dist)
     curve = first + [{**row, "step": row["step"] + image.steps} for row in second]
     phases = ((image.steps, image_rate), (video.steps, clip_rate))
     seconds = sum(steps / rate for steps, rate in phases if rate > 0)
@@ -292,15 +294,21 @@ def pretrain(
     demos: Path | None = None,
     cache_dir: Path | None = None,
     progress: bool = True,
+    dist: Dist = Dist(),
 ) -> dict[str, Any]:
-    """Run the whole job into the folder `out`; returns the metrics."""
+    """Run the whole job into the folder `out`; returns the metrics (on rank 0; {} on the other
+    ranks under torchrun, which train alongside and write nothing)."""
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
     crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
     folder = cache_dir or out.parent / ".feature-cache"
-    cache, storage = open_features(cfg, sources, backbone, crops, folder, progress)
+    if not dist.main:
+        dist.barrier()  # rank 0 builds the feature cache; the others then read it
+    cache, storage = open_features(cfg, sources, backbone, crops, folder, progress and dist.main)
+    if dist.main:
+        dist.barrier()
     splits = [split_episodes(len(s.starts), cfg.holdout_fraction, cfg.seed) for s in sources]
     train_eps, held_eps = [a for a, _ in splits], [b for _, b in splits]
     torch.manual_seed(cfg.seed)
@@ -326,20 +334,27 @@ def pretrain(
     if cfg.image_steps:
         frames = sampling(cache, sources, train_eps, weights, 1, 1, cfg.seed + 1)
         checkpoint = ResumeCheckpoint(resume_folder(out), fingerprint, [frames, sampler])
-        fit = train_image_then_clips(model, frames, sampler, cfg, progress, score, checkpoint)
+        fit = train_image_then_clips(
+            model, frames, sampler, cfg, progress, score, checkpoint, dist
+        )
     else:
         checkpoint = ResumeCheckpoint(resume_folder(out), fingerprint, [sampler])
-        fit = train(model, sampler.sample, cfg, progress, score, checkpoint)
+        fit = train(model, sampler.sample, cfg, progress, score, checkpoint, dist=dist)
     curve, steps_per_second = fit
+    if not dist.main:
+        dist.barrier()  # rank 0 writes the outputs and removes the resume checkpoint
+        return {}
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(model, cfg, backbone.describe(), out)
     write_curve(curve, out)
     scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
     checkpoint.remove()
+    dist.barrier()
     last = curve[-1]
     return {
         "model": cfg.model,
         "steps": cfg.steps,
+        "processes": dist.world,
         "steps_per_second": round(steps_per_second, 3),
         "final_loss": last["loss"],
         "final_mask_max": last["mask_max"],

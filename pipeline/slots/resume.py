@@ -41,9 +41,11 @@ def resume_folder(out: Path) -> Path:
 
 
 def run_fingerprint(cfg: PretrainConfig, cache_key: str) -> str:
-    """What the training depends on: the config (less `checkpoint_every`) and the cache key."""
+    """What the training depends on: the config (less `checkpoint_every` and the launcher, which
+    change how, not what, it computes) and the cache key."""
     settings = to_mapping(cfg)
-    settings.pop("checkpoint_every")
+    for how in ("checkpoint_every", "launcher", "nproc"):
+        settings.pop(how)
     return digest_json({"format": FORMAT, "config": settings, "cache": cache_key})
 
 

@@ -4,7 +4,9 @@
 batches (cached features, so a step costs only the slot model). Mask peakedness (`mask_max`:
 the mean over patches of the largest slot weight; 1/K while slots are still symmetric) is logged
 with the loss, which shows when slots split. With a `ResumeCheckpoint` the loop saves its state
-every `checkpoint_every` steps and goes on from a saved one (see resume.py).
+every `checkpoint_every` steps and goes on from a saved one (see resume.py). Under torchrun every
+rank draws the same batch and trains on its slice (DDP averages the gradients); rank 0 logs,
+scores and saves.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
+from pipeline.scale.distributed import Dist, LossOf, ddp, shard_rows
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.resume import ResumeCheckpoint
 
@@ -35,6 +38,7 @@ def train(
     score: Callable[[nn.Module], dict[str, float]] | None = None,
     checkpoint: ResumeCheckpoint | None = None,
     phase: int = 0,
+    dist: Dist = Dist(),
 ) -> tuple[list[dict[str, float]], float]:
     """Fit `model` for `cfg.steps` steps; returns (loss-curve rows, steps per second of this run).
 
@@ -53,29 +57,31 @@ def train(
     if checkpoint is not None:
         first, curve, window = checkpoint.restore(phase, cfg.steps, model, opt, sched)
     model.train()
+    net = ddp(LossOf(model), dist, find_unused=True)
     started = time.perf_counter()
     bar = tqdm(total=cfg.steps, initial=first, desc=f"pretrain {cfg.model}", unit="step",
-               disable=not progress)  # fmt: skip
+               disable=not (progress and dist.main))  # fmt: skip
     for step in range(first, cfg.steps):
-        batch = sample(cfg.batch_size)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-            loss, logs = model.loss(batch)
+        batch = shard_rows(sample(cfg.batch_size), dist)
+        with torch.autocast(batch.device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
+            loss, logs = net(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.grad_clip > 0:
             nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
         sched.step()
-        window.append(logs)
+        window.append(dist.mean_logs(logs))
         if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
             row = {k: sum(w[k] for w in window) / len(window) for k in window[0]}
             row.update(step=step + 1, lr=opt.param_groups[0]["lr"])  # no clock: outputs repeat
-            if score is not None and cfg.score_every and (step + 1) % cfg.score_every == 0:
+            scoring = cfg.score_every and (step + 1) % cfg.score_every == 0
+            if score is not None and scoring and dist.main:
                 row.update(scored(model, score))
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
             bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
             window = []
-        if checkpoint is not None and (
+        if checkpoint is not None and dist.main and (
             (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps
         ):
             checkpoint.save(phase, step + 1, model, opt, sched, curve, window)
