@@ -9,6 +9,7 @@ what the cluster has and what was asked.
 from __future__ import annotations
 
 import os
+import socket
 from typing import Any
 
 from pipeline.errors import BackendError, InputError
@@ -28,15 +29,36 @@ def import_ray() -> Any:
 
 
 START_TIMEOUT_S = 300.0
+PROBE_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str) -> None:
+    """A `host:port` (or `ray://host:port`) that does not accept a connection is an error at
+    once, rather than Ray's minutes of retries; `auto` and other forms are left to Ray."""
+    target = address.removeprefix("ray://")
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT_S).close()
+    except OSError as error:
+        raise BackendError(
+            f"no Ray cluster answers at {address!r} ({error}); start one with `ray start --head` "
+            "on that machine, fix encode.ray_address / evaluate.ray_address or RAY_ADDRESS, or "
+            "leave them empty for a local cluster"
+        ) from None
 
 
 def connect(address: str) -> Any:
     """Initialise Ray once per process; returns the module. `address` '' means `RAY_ADDRESS`
     or, when that is unset too, a new local cluster over this machine's cores."""
+    os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")  # CPU actors keep the env
     ray = import_ray()
     if ray.is_initialized():
         return ray
     address = address or os.environ.get("RAY_ADDRESS", "")
+    if address:
+        check_reachable(address)
     runtime_env = {"env_vars": {k: os.environ[k] for k in _FORWARDED if k in os.environ}}
     try:
         if address:

@@ -63,8 +63,10 @@ def ray_episodes(
     threads: int,
     workers: int,
     address: str = "",
+    actor_class: type = EpisodeEncoderActor,
 ) -> EpisodeEncoder:
-    """An `EpisodeEncoder` over `workers` Ray actors (GPU each where the cluster has them)."""
+    """An `EpisodeEncoder` over `workers` Ray actors (GPU each where the cluster has them) of
+    `actor_class` (an `EpisodeEncoderActor`)."""
 
     def run(episodes: list[int]) -> Iterator[dict[str, np.ndarray]]:
         if not episodes:
@@ -73,7 +75,7 @@ def ray_episodes(
         from ray.util import ActorPool
 
         args = (os.getcwd(), str(Path(demo_path).resolve()), family, options, batch_size, threads)
-        actors = start_actors(ray, EpisodeEncoderActor, min(workers, len(episodes)), *args)
+        actors = start_actors(ray, actor_class, min(workers, len(episodes)), *args)
         pool = ActorPool(actors)
         try:
             yield from pool.map(lambda actor, e: actor.encode.remote(e), episodes)
