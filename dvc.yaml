@@ -17,6 +17,9 @@ stages:
       - pipeline/encoders/__init__.py
       - pipeline/encoders/base.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
       - pipeline/policies/__init__.py
@@ -54,6 +57,10 @@ stages:
         - pipeline/demos/windows.py
         - pipeline/demos/writer.py
         - pipeline/errors.py
+        - pipeline/scale/__init__.py
+        - pipeline/scale/distributed.py
+        - pipeline/scale/ray_cluster.py
+        - pipeline/scale/ray_encode.py
         - pipeline/integrity.py
         - pipeline/mapping.py
         - pipeline/policies/__init__.py
@@ -106,6 +113,9 @@ stages:
       - pipeline/encoders/safe_load.py
       - pipeline/encoders/weights.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
       - pipeline/registry.py
@@ -149,6 +159,9 @@ stages:
       - pipeline/encoders/safe_load.py
       - pipeline/encoders/weights.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
       - pipeline/registry.py
@@ -191,6 +204,10 @@ stages:
       - pipeline/demos/schema.py
       - pipeline/demos/windows.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/scale/ray_rollouts.py
       - pipeline/integrity.py
       - pipeline/mapping.py
       - pipeline/registry.py
@@ -240,6 +257,10 @@ stages:
       - pipeline/demos/schema.py
       - pipeline/demos/windows.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/scale/ray_rollouts.py
       - pipeline/integrity.py
       - pipeline/mapping.py
       - pipeline/registry.py
@@ -279,6 +300,9 @@ stages:
       - pipeline/encoders/__init__.py
       - pipeline/encoders/base.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
       - pipeline/mapping.py
       - pipeline/policies/__init__.py
       - pipeline/policies/config.py
@@ -304,6 +328,9 @@ stages:
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
       - pipeline/report/__init__.py
       - pipeline/report/plots_template.py
       - pipeline/storage.py
@@ -329,6 +356,9 @@ stages:
         - pipeline/demos/schema.py
         - pipeline/demos/windows.py
         - pipeline/errors.py
+        - pipeline/scale/__init__.py
+        - pipeline/scale/distributed.py
+        - pipeline/scale/ray_cluster.py
         - pipeline/integrity.py
         - pipeline/mapping.py
         - pipeline/policies/__init__.py
@@ -363,6 +393,10 @@ stages:
         - pipeline/demos/windows.py
         - pipeline/demos/writer.py
         - pipeline/errors.py
+        - pipeline/scale/__init__.py
+        - pipeline/scale/distributed.py
+        - pipeline/scale/ray_cluster.py
+        - pipeline/scale/ray_encode.py
         - pipeline/integrity.py
         - pipeline/mapping.py
         - pipeline/policies/__init__.py

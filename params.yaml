@@ -32,6 +32,9 @@ encode:
   suite: metaworld
   batch_size: 32
   threads: 0
+  backend: local    # ray: episodes over `workers` Ray actors (docs/scale-out.md)
+  workers: 2
+  ray_address: ""   # "" uses RAY_ADDRESS, else a local cluster
 
 # The policies trained and evaluated: encoders x seeds, plus the blind baseline for each seed.
 sweep:
@@ -96,6 +99,8 @@ train:
   checkpoint_every: 500
   text_model: all-MiniLM-L6-v2
   threads: 0
+  launcher: python  # torchrun: `nproc` data-parallel processes (DDP)
+  nproc: 1
 
 evaluate:
   suite: metaworld
@@ -108,6 +113,9 @@ evaluate:
   seed: 0
   aggregate: true
   check_frames: 4
+  threads: 0
+  backend: local    # ray: whole waves over `workers` Ray actors (docs/scale-out.md)
+  ray_address: ""
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:

@@ -30,6 +30,9 @@ encode:
   suite: metaworld
   batch_size: 64
   threads: 0
+  # On a GPU cluster (docs/scale-out.md): backend: ray, workers: <GPUs>, ray_address: <head:port>;
+  # likewise evaluate.backend / evaluate.workers, and train.launcher: torchrun with train.nproc.
+  backend: local
 sweep:
   encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
              dinosaur_star, videosaur_star]
