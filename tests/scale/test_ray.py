@@ -113,7 +113,6 @@ def test_evaluate_on_ray_gives_the_local_episodes_and_videos(tiny_store, trained
     assert len(runs["ray"][0]) == 8 and len(runs["ray"][1]) == 6
 
 
-
 def test_an_address_that_does_not_answer_fails_at_once(monkeypatch):
     from pipeline.scale import ray_cluster
 

@@ -45,7 +45,9 @@ def params_file(folder: Path, **sections: dict) -> Path:
 @pytest.fixture(scope="module")
 def features(tiny_store, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("features") / "f.zarr"
-    encode_store(DemoStore(tiny_store), build_encoder(ENCODER, OPTIONS), OPTIONS, out, progress=False)
+    encode_store(
+        DemoStore(tiny_store), build_encoder(ENCODER, OPTIONS), OPTIONS, out, progress=False
+    )
     return out
 
 
