@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import copy
+import json
 import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import yaml
 
 from pipeline.profiles import profile_path
+from tests.browser import visit_offline
 from tests.conftest import REPO
 from tests.stage_deps import (
     format_gaps,
@@ -85,6 +88,7 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert (repo / "data/report/report.html").is_file()
 
     check_stage_deps(repo, tmp_path / "trace")
+    check_report_in_browser(repo / "data/report/report.html", tmp_path / "report.png")
 
     second = run(dvc + ["repro"], repo)
     assert "Running stage" not in second, "a second repro must do nothing"
@@ -99,6 +103,8 @@ def test_dvc_repro_tiny_profile(tmp_path):
     run(dvc + ["pull"], teammate)
     pulled = run(dvc + ["repro"], teammate)
     assert "Running stage" not in pulled, "a teammate's pull must make repro a no-op"
+
+    check_queued_sweep(repo, dvc)
 
     changed = copy.deepcopy(TINY)
     changed["render"]["metaworld"]["demos_per_task"] = 2
@@ -119,6 +125,40 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'train@dinosaur-0'" not in fourth, (
         "another encoder's chain must not rerun"
     )
+
+
+def check_report_in_browser(page: Path, screenshot: Path) -> None:
+    """The real report in headless Chromium, network off: every image loads, nothing is fetched,
+    the console stays clean; the screenshot is left in the test's folder."""
+    visit = visit_offline(page, screenshot)
+    assert visit.images and all(i["loaded"] for i in visit.images), visit.images
+    assert not visit.fetched, f"the report fetched {visit.fetched}"
+    assert not visit.console_errors and not visit.page_errors, visit
+    assert screenshot.stat().st_size > 10_000
+
+
+def check_queued_sweep(repo: Path, dvc: list[str]) -> None:
+    """Two experiments queued with `-S` overrides run two at a time (`dvc queue start -j 2`),
+    each in its own workspace from the shared cache: only the stages the override touches."""
+    for horizon in (8, 12):
+        run(dvc + ["exp", "run", "--queue", "-S", f"evaluate.horizon={horizon}", "-n", f"eval-{horizon}"],
+            repo)  # fmt: skip
+    run(dvc + ["queue", "start", "-j", "2"], repo)
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
+        status = run(dvc + ["queue", "status"], repo)
+        if "Running" not in status and "Queued" not in status:
+            break
+        time.sleep(5)
+    assert status.count("Success") == 2, status
+    logs = run(dvc + ["queue", "logs", "eval-8"], repo)
+    assert (
+        "Running stage 'evaluate@efficientnet_lite0-0'" in logs and "Running stage 'report'" in logs
+    )
+    assert "Running stage 'train@" not in logs and "Running stage 'render@" not in logs
+    shown = json.loads(run(dvc + ["exp", "show", "--json"], repo))
+    names = {e.get("name") for commit in shown for e in (commit.get("experiments") or [])}
+    assert {"eval-8", "eval-12"} <= names, names
 
 
 def check_stage_deps(repo: Path, trace: Path) -> None:
