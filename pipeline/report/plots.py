@@ -3,6 +3,7 @@ differences against a reference encoder."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -98,8 +99,7 @@ def difference_chart(
         ax.set_xlabel("Δ success", fontsize=8)
     axes[0][0].set_yticks(y, encoders, fontsize=8)
     axes[0][0].invert_yaxis()
-    fig.suptitle(
-        f"Success minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)",
-        fontsize=9,
-    )
+    title = f"Success minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
+    # wrapped to the figure's width (about 13 characters an inch at 9 pt): one column is narrow
+    fig.suptitle(textwrap.fill(title, width=int(13 * fig.get_figwidth())), fontsize=9)
     return _save(fig, out)
