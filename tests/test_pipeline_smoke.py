@@ -126,6 +126,26 @@ def test_dvc_repro_tiny_profile(tmp_path):
         "another encoder's chain must not rerun"
     )
 
+    check_scaled_out_repro(repo, dvc, changed)
+
+
+def check_scaled_out_repro(repo: Path, dvc: list[str], params: dict) -> None:
+    """The same pipeline with encode and evaluate on a local Ray cluster and training under
+    torchrun with 2 gloo processes, started by the stages themselves from params.yaml."""
+    scaled = copy.deepcopy(params)
+    scaled["encode"].update(backend="ray", workers=2, threads=1)
+    scaled["evaluate"].update(backend="ray", workers=2, threads=1)
+    scaled["train"].update(launcher="torchrun", nproc=2, threads=1)
+    (repo / "params.yaml").write_text(yaml.safe_dump(scaled))
+    fifth = run(dvc + ["repro"], repo)
+    for stage in ("encode@efficientnet_lite0", "train@efficientnet_lite0-0", "train_blind@0",
+                  "evaluate@efficientnet_lite0-0", "evaluate@dinosaur-0", "report"):  # fmt: skip
+        assert f"Running stage '{stage}'" in fifth
+    train = json.loads((repo / "data/metrics/train/metaworld/efficientnet_lite0/0.json").read_text())
+    assert train["processes"] == 2
+    episodes = repo / "data/eval/metaworld/dinosaur/0/episodes.parquet"
+    assert episodes.is_file() and not list(episodes.parent.parent.glob(".0.partial-*"))
+
 
 def check_report_in_browser(page: Path, screenshot: Path) -> None:
     """The real report in headless Chromium, network off: every image loads, nothing is fetched,

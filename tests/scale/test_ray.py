@@ -62,7 +62,7 @@ def encode(tiny_store: Path, out: Path, episodes_by=None) -> np.ndarray:
 def local_tokens(tiny_store, tmp_path_factory):
     import torch
 
-    threads = torch.get_num_threads()
+    threads = torch.get_num_threads()  # module-scoped: conftest's per-test reset comes later
     try:
         return encode(tiny_store, tmp_path_factory.mktemp("local") / "f.zarr")
     finally:
