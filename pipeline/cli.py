@@ -460,6 +460,63 @@ def pretrain(
     write_metrics(metrics, result)
 
 
+export_app = typer.Typer(
+    help="Write a demo store in another format (LeRobot).", no_args_is_help=True
+)
+ingest_app = typer.Typer(
+    help="Read a dataset of another format (LeRobot) into a demo store.", no_args_is_help=True
+)
+app.add_typer(export_app, name="export")
+app.add_typer(ingest_app, name="ingest")
+
+
+@export_app.command("lerobot")
+@clear_errors
+def export_lerobot_command(
+    store: Annotated[Path, typer.Argument(help="A demo store.")],
+    out: Annotated[Path, typer.Option(help="The LeRobot dataset root to write.")],
+    videos: Annotated[
+        bool, typer.Option("--videos", help="Store cameras as MP4 videos (lossy), not PNG images.")
+    ] = False,
+    features: Annotated[
+        Path | None,
+        typer.Option(help="A feature store of STORE; its tokens become observation.features.*."),
+    ] = None,
+    fps: Annotated[
+        int, typer.Option(min=1, help="Frames per second when the store does not record it.")
+    ] = 80,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset at --out.")] = False,
+) -> None:
+    """Write a demo store as a LeRobotDataset v3: observation.images.<camera>,
+    observation.state (proprio), action, the instruction as task, one episode per demo."""
+    from pipeline.lerobot.export import export_lerobot
+
+    path = export_lerobot(store, out, videos, features, fps, overwrite)
+    typer.echo(f"{store} -> LeRobot dataset {path}")
+
+
+@ingest_app.command("lerobot")
+@clear_errors
+def ingest_lerobot_command(
+    src: Annotated[Path, typer.Argument(help="A local LeRobot v3 dataset root (meta/info.json).")],
+    out: Annotated[Path, typer.Option(help="The demo store to write.")],
+    camera: Annotated[
+        list[str] | None,
+        typer.Option(help="A camera to keep (repeat for more), e.g. laptop; all by default."),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing store at --out.")] = False,
+) -> None:
+    """Read a LeRobot dataset (an SO-100 recording, or one made by `export lerobot`) into a demo
+    store: frames per camera, proprio from observation.state, action, task per episode."""
+    from pipeline.demos.reader import DemoStore
+    from pipeline.lerobot.ingest import ingest_lerobot
+
+    path = ingest_lerobot(src, out, camera or None, overwrite)
+    demos = DemoStore(path)
+    typer.echo(f"{src} -> {path}: {demos.n_episodes} episodes, {demos.n_frames} steps, "
+               f"cameras {list(demos.cameras)}")  # fmt: skip
+
+
 def main() -> None:
     """Entry point for `python -m pipeline.cli`."""
     app(prog_name="manirep")
