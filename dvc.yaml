@@ -18,7 +18,6 @@ stages:
       - pipeline/encoders/base.py
       - pipeline/errors.py
       - pipeline/scale/__init__.py
-      - pipeline/scale/distributed.py
       - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
@@ -58,7 +57,6 @@ stages:
         - pipeline/demos/writer.py
         - pipeline/errors.py
         - pipeline/scale/__init__.py
-        - pipeline/scale/distributed.py
         - pipeline/scale/ray_cluster.py
         - pipeline/scale/ray_encode.py
         - pipeline/integrity.py
@@ -301,7 +299,6 @@ stages:
       - pipeline/encoders/base.py
       - pipeline/errors.py
       - pipeline/scale/__init__.py
-      - pipeline/scale/distributed.py
       - pipeline/scale/ray_cluster.py
       - pipeline/mapping.py
       - pipeline/policies/__init__.py
@@ -329,7 +326,6 @@ stages:
       - pipeline/cli.py
       - pipeline/errors.py
       - pipeline/scale/__init__.py
-      - pipeline/scale/distributed.py
       - pipeline/scale/ray_cluster.py
       - pipeline/report/__init__.py
       - pipeline/report/plots_template.py
@@ -394,7 +390,6 @@ stages:
         - pipeline/demos/writer.py
         - pipeline/errors.py
         - pipeline/scale/__init__.py
-        - pipeline/scale/distributed.py
         - pipeline/scale/ray_cluster.py
         - pipeline/scale/ray_encode.py
         - pipeline/integrity.py

@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from pipeline.errors import InputError
-from pipeline.scale.distributed import LAUNCHERS
 from pipeline.mapping import check_positive
+from pipeline.scale import LAUNCHERS
 
 
 @dataclass(frozen=True)

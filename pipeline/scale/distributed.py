@@ -20,8 +20,9 @@ import torch
 import torch.distributed as tdist
 
 from pipeline.errors import BackendError, InputError
+from pipeline.scale import LAUNCHERS
 
-LAUNCHERS = ("python", "torchrun")
+__all__ = ["LAUNCHERS", "Dist", "init_from_env", "relaunch", "shard", "under_torchrun"]
 
 
 @dataclass(frozen=True)
