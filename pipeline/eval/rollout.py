@@ -111,6 +111,16 @@ class PolicyActor:
         return list(actions)
 
 
+def clocks(actor: Actor) -> dict[str, float]:
+    """A copy of the actor's encode / policy clocks, which run across calls ({} for the expert)."""
+    return dict(getattr(actor, "timings", {}))
+
+
+def clocks_since(actor: Actor, before: dict[str, float]) -> dict[str, float]:
+    """Seconds each of the actor's clocks advanced since `before` (from `clocks`)."""
+    return {k: v - before.get(k, 0.0) for k, v in clocks(actor).items()}
+
+
 def run_wave(
     hosts: list[Any],
     jobs: list[Job],
@@ -169,7 +179,7 @@ def run_rollouts(
     episodes: list[Episode] = []
     recorded: list[tuple[Episode, np.ndarray]] = []
     env_seconds = 0.0
-    before = dict(getattr(actor, "timings", {}))  # the actor's clocks run across calls
+    before = clocks(actor)
     bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
     for start in range(0, len(jobs), len(hosts)):
         wave = jobs[start : start + len(hosts)]
@@ -183,6 +193,5 @@ def run_rollouts(
         bar.update(len(wave))
         bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.2f}")
     bar.close()
-    spent = {k: v - before.get(k, 0.0) for k, v in getattr(actor, "timings", {}).items()}
-    timings = {"env": env_seconds, **spent}
+    timings = {"env": env_seconds, **clocks_since(actor, before)}
     return episodes, recorded, timings

@@ -71,15 +71,14 @@ class RolloutActor:
         video_camera: str | None,
     ) -> Wave:
         """Run `jobs` in lockstep to the end, as `run_wave` does in a local run."""
-        from pipeline.eval.rollout import run_wave
+        from pipeline.eval.rollout import clocks, clocks_since, run_wave
 
-        before = dict(getattr(self.actor, "timings", {}))
+        before = clocks(self.actor)
         hosts = self._hosts(condition, pool, settings, len(jobs))
         episodes, clips, env_seconds = run_wave(
             hosts, jobs, self.actor, instructions, horizon, condition, video_camera
         )
-        spent = {k: v - before.get(k, 0.0) for k, v in getattr(self.actor, "timings", {}).items()}
-        return episodes, clips, env_seconds, spent
+        return episodes, clips, env_seconds, clocks_since(self.actor, before)
 
 
 class RayRollouts:

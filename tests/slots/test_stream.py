@@ -17,21 +17,11 @@ from pipeline.slots.stream import (
     cache_estimate_gb,
     use_cache,
 )
+from tests.slots.test_pretrain import SECTION as PRETRAIN_SECTION
 
 F16 = {"rtol": 1e-2, "atol": 1e-2}  # float16 features of backbone passes batched differently
 
-SECTION = {
-    "image_size": 64,
-    "steps": 4,
-    "warmup_steps": 1,
-    "log_every": 2,
-    "batch_size": 4,
-    "eval_frames": 6,
-    "n_slots": 4,
-    "decoder_hidden": 32,
-    "predictor_hidden": 32,
-    "crop_views": 1,
-}
+SECTION = {**PRETRAIN_SECTION, "crop_views": 1}  # the pretrain tests' tiny section, with a crop
 
 
 @pytest.fixture(scope="module")
