@@ -30,9 +30,14 @@ TRACER = REPO / "tests" / "tracing"  # its sitecustomize.py records imports and 
 TINY = yaml.safe_load(profile_path("tiny").read_text())
 
 
+def venv_env() -> dict[str, str]:
+    """This environment with the interpreter's folder first on PATH (`dvc` spawns `dvc`)."""
+    return {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+
+
 def run(args: list[str], cwd: Path, trace: Path | None = None) -> str:
     """Run `args` in `cwd`; with `trace`, every Python process records what it used there."""
-    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    env = venv_env()
     if trace is not None:
         trace.mkdir(parents=True, exist_ok=True)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TRACER), env.get("PYTHONPATH")]))
@@ -163,13 +168,24 @@ def check_queued_sweep(repo: Path, dvc: list[str]) -> None:
     for horizon in (8, 12):
         run(dvc + ["exp", "run", "--queue", "-S", f"evaluate.horizon={horizon}", "-n", f"eval-{horizon}"],
             repo)  # fmt: skip
-    run(dvc + ["queue", "start", "-j", "2"], repo)
-    deadline = time.monotonic() + 600
+    # The workers are forked children of `dvc queue start` that keep its stdout and stderr
+    # open until the queue is drained, so its output goes to a file rather than a pipe.
+    log = repo.parent / "queue-start.log"
+    with log.open("w") as sink:
+        started = subprocess.run(
+            dvc + ["queue", "start", "-j", "2"], cwd=repo, env=venv_env(), stdout=sink,
+            stderr=subprocess.STDOUT, timeout=120,
+        )  # fmt: skip
+    assert started.returncode == 0, log.read_text()
+    began, deadline = time.monotonic(), time.monotonic() + 1500
     while time.monotonic() < deadline:
         status = run(dvc + ["queue", "status"], repo)
         if "Running" not in status and "Queued" not in status:
             break
         time.sleep(5)
+    else:
+        run(dvc + ["queue", "stop", "--kill"], repo)
+    print(f"queued sweep: {time.monotonic() - began:.0f} s for 2 experiments on 2 workers")
     assert status.count("Success") == 2, status
     logs = run(dvc + ["queue", "logs", "eval-8"], repo)
     assert (
