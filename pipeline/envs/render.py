@@ -13,19 +13,24 @@ from pipeline.envs.base import RenderSettings
 from pipeline.errors import InputError
 
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
+SHADOWLESS = ("fast", "balanced")  # qualities that render without shadows
 
 
 def apply_quality(model: mujoco.MjModel, settings: RenderSettings) -> None:
-    """Set the model's offscreen buffer and anti-aliasing for `settings`, before any renderer exists."""
+    """Set the model's offscreen buffer, anti-aliasing and shadow map for `settings`, before any
+    renderer exists. Without shadows no shadow map is made (a 4096 x 4096 one took half of the
+    renderer's construction in software GL); the pixels are the same."""
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, settings.width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, settings.height)
     if settings.quality != "default":
         model.vis.quality.offsamples = 0
+    if settings.quality in SHADOWLESS:
+        model.vis.quality.shadowsize = 0
 
 
 def _scene_flags(renderer: mujoco.Renderer, settings: RenderSettings) -> None:
     flags = renderer.scene.flags
-    if settings.quality in ("fast", "balanced"):
+    if settings.quality in SHADOWLESS:
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     if settings.quality == "fast":
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

@@ -113,3 +113,37 @@ def test_goal_is_observed_and_goal_tasks_are_solved():
         assert success
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("quality", ["fast", "balanced"])
+def test_no_shadow_map_without_shadows_and_the_same_pixels(quality, monkeypatch):
+    """Qualities without shadows build no shadow map; the frames equal those rendered with one."""
+    import pipeline.envs.render as render
+
+    settings = RenderSettings(("corner2",), 64, 64, quality)
+
+    def frames() -> tuple[int, np.ndarray]:
+        env = MetaWorldEnv("drawer-open", settings)
+        env.reset(5)
+        shots = [env.render()["corner2"]]
+        for _ in range(3):
+            env.step(np.full(4, 0.5))
+            shots.append(env.render()["corner2"])
+        size = int(env.raw.model.vis.quality.shadowsize)
+        env.close()
+        return size, np.stack(shots)
+
+    size, lean = frames()
+    monkeypatch.setattr(render, "SHADOWLESS", ())  # build the shadow map, switch shadows off
+    monkeypatch.setattr(render, "_scene_flags", _flags_without_shadows)
+    full_size, full = frames()
+    assert size == 0 and full_size > 0
+    np.testing.assert_array_equal(lean, full)
+
+
+def _flags_without_shadows(renderer, settings) -> None:
+    import mujoco
+
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    if settings.quality == "fast":
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
