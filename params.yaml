@@ -107,7 +107,7 @@ evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 4
   horizon: 200
-  envs: 12          # every task x episode of a condition in one wave: one encoder batch of 12
+  envs: 12          # env slots: every task x episode of a condition at once, one encoder batch
   workers: 2
   videos_per_condition: 1
   seed: 0

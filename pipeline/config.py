@@ -154,7 +154,8 @@ class EvalConfig:
     horizon: int = 300
     """Step cap per rollout (MetaWorld's limit is 500)."""
     envs: int = 2
-    """Envs stepped in lockstep: the encoder and the policy see them as one batch."""
+    """Env slots stepped together: the encoder and the policy see the running ones as one batch;
+    a slot whose episode ends starts the next rollout."""
     workers: int = 2
     """Processes the envs are spread over; 0 steps them all in this process."""
     videos_per_condition: int = 1
@@ -169,8 +170,8 @@ class EvalConfig:
     """torch CPU threads of the encoder and policy; 0 keeps torch's default (with `backend: ray`,
     threads per actor, 0 = 1)."""
     backend: str = "local"
-    """`local`: envs in `workers` processes, encoder and policy here; `ray`: each wave of `envs`
-    episodes is run whole (envs, encoder, policy) by one of `workers` Ray actors."""
+    """`local`: envs in `workers` processes, encoder and policy here; `ray`: each chunk of `envs`
+    rollouts is run whole (envs, encoder, policy) by one of `workers` Ray actors."""
     ray_address: str = ""
     """Ray cluster to join; '' uses `RAY_ADDRESS`, else starts a local one."""
 

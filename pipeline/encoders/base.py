@@ -10,7 +10,7 @@ rollout loop, so features seen at evaluation are the features the policy was tra
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -37,8 +37,18 @@ class FrozenEncoder(Protocol):
         """Start `n_streams` new episodes (stateful encoders clear their state)."""
         ...
 
-    def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
-        """(B, H, W, 3) uint8 [+ (B, H, W) entity ids] -> (B, N, D) float32."""
+    def restart(self, streams: Sequence[int]) -> None:
+        """New episodes in `streams` only; the other streams go on."""
+        ...
+
+    def encode(
+        self,
+        frames: np.ndarray,
+        seg: np.ndarray | None = None,
+        streams: Sequence[int] | None = None,
+    ) -> np.ndarray:
+        """(B, H, W, 3) uint8 [+ (B, H, W) entity ids] -> (B, N, D) float32. `streams` names the
+        stream of each frame (stateful encoders step those only); None: all, in order."""
         ...
 
 

@@ -6,6 +6,7 @@ Shape legend: B frames, N tokens per view, D token dim.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -63,8 +64,16 @@ class TorchEncoder:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
-        """(B, H, W, 3) uint8 -> (B, N, D) float32."""
+    def restart(self, streams: Sequence[int]) -> None:
+        """Stateless: nothing to clear."""
+
+    def encode(
+        self,
+        frames: np.ndarray,
+        seg: np.ndarray | None = None,
+        streams: Sequence[int] | None = None,
+    ) -> np.ndarray:
+        """(B, H, W, 3) uint8 -> (B, N, D) float32 (stateless: `streams` changes nothing)."""
         x = self.preprocess(frames).to(self.device)
         with torch.inference_mode(), self._autocast():
             tokens = self.network(x)

@@ -107,8 +107,8 @@ def roll_condition(
     remote: Any = None,
     progress: bool = True,
 ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
-    """Every rollout of one condition: envs in local workers driven from here, or whole waves on
-    the `RayRollouts` actors `remote`; the same episodes either way."""
+    """Every rollout of one condition: envs in local workers driven from here, or chunks of
+    rollouts on the `RayRollouts` actors `remote`; the same episodes either way."""
     pool = "train" if condition == "id" else "eval"
     jobs, camera = jobs_for(demos.tasks, cfg), demos.cameras[0]
     if remote is not None:

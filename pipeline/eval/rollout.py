@@ -1,10 +1,11 @@
 """The rollout loop: env -> renderer -> the frozen encoder -> the policy -> action, batched.
 
-Episodes run in waves of one episode per worker; the encoder and the policy see every env of a
-wave as one batch (stream), reset together at the wave's start. An episode ends at its first
-success or at the horizon. The scripted expert can stand in for the policy, which tests the loop,
-the seeding and the success bookkeeping against the expert's known success rate.
-Shape legend: B envs in a wave, V views, N tokens, D dim, A action.
+Jobs run on a fixed set of env slots: an episode ends at its first success or at the horizon,
+and its slot starts the next job at once. Every step the encoder and the policy see the envs that
+are running as one batch (each env its own stream), so no env waits for the slowest episode of a
+wave and no finished env is encoded. The scripted expert can stand in for the policy, which tests
+the loop, the seeding and the success bookkeeping against the expert's known success rate.
+Shape legend: B env slots, E of them running, V views, N tokens, D dim, A action.
 """
 
 from __future__ import annotations
@@ -50,8 +51,10 @@ class Actor(Protocol):
 
     def reset(self, n_envs: int) -> None: ...
 
+    def restart(self, envs: list[int]) -> None: ...
+
     def act(
-        self, observations: list[Observation], instructions: list[str]
+        self, observations: list[Observation], instructions: list[str], envs: list[int]
     ) -> list[np.ndarray | None]: ...
 
 
@@ -63,8 +66,11 @@ class ExpertActor:
     def reset(self, n_envs: int) -> None:
         self.n = n_envs
 
+    def restart(self, envs: list[int]) -> None:
+        """The experts keep no state between steps."""
+
     def act(
-        self, observations: list[Observation], instructions: list[str]
+        self, observations: list[Observation], instructions: list[str], envs: list[int]
     ) -> list[np.ndarray | None]:
         return [None] * len(observations)
 
@@ -83,8 +89,14 @@ class PolicyActor:
         if self.encoder is not None:
             self.encoder.reset(n_envs)
 
-    def tokens(self, observations: list[Observation]) -> np.ndarray | None:
-        """(B, V, N, D) tokens, one encoder batch per camera."""
+    def restart(self, envs: list[int]) -> None:
+        """New episodes in `envs`: their histories, chunk queues and encoder streams start over."""
+        self.runner.restart(envs)
+        if self.encoder is not None:
+            self.encoder.restart(envs)
+
+    def tokens(self, observations: list[Observation], envs: list[int]) -> np.ndarray | None:
+        """(E, V, N, D) tokens, one encoder batch per camera."""
         if self.encoder is None:
             return None
         views = []
@@ -95,17 +107,17 @@ class PolicyActor:
                 if self.encoder.needs_segmentation
                 else None
             )
-            views.append(self.encoder.encode(frames, seg))
+            views.append(self.encoder.encode(frames, seg, envs))
         return np.stack(views, axis=1)
 
     def act(
-        self, observations: list[Observation], instructions: list[str]
+        self, observations: list[Observation], instructions: list[str], envs: list[int]
     ) -> list[np.ndarray | None]:
         t0 = time.perf_counter()
-        tokens = self.tokens(observations)
+        tokens = self.tokens(observations, envs)
         t1 = time.perf_counter()
         proprio = np.stack([o.proprio for o in observations])
-        actions = self.runner.act(tokens, proprio, instructions)
+        actions = self.runner.act(tokens, proprio, instructions, envs)
         self.timings["encode"] += t1 - t0
         self.timings["policy"] += time.perf_counter() - t1
         return list(actions)
@@ -121,47 +133,64 @@ def clocks_since(actor: Actor, before: dict[str, float]) -> dict[str, float]:
     return {k: v - before.get(k, 0.0) for k, v in clocks(actor).items()}
 
 
-def run_wave(
+@dataclass
+class Running:
+    """An episode in progress on an env slot."""
+
+    order: int  # the job's place in the job list
+    job: Job
+    obs: Observation
+    value: str  # the condition's scene value drawn for the job
+    started: float
+    steps: int = 0
+    frames: list[np.ndarray] | None = None  # the filmed camera's frames, when filmed
+
+    def episode(self, condition: str) -> Episode:
+        return Episode(self.job.task, self.job.index, self.job.seed, condition, self.value,
+                       bool(self.obs.success), self.steps, time.perf_counter() - self.started)  # fmt: skip
+
+
+def start_jobs(
     hosts: list[Any],
-    jobs: list[Job],
-    actor: Actor,
-    instructions: dict[str, str],
+    slots: list[int],
+    pending: list[tuple[int, Job]],
+    film: tuple[str | None, int],
+) -> dict[int, Running]:
+    """Reset the env of each free slot in `slots` to the next pending job (taken from the end of
+    `pending`); `film` = (camera, n): the first n jobs are filmed. Slots left over stay idle."""
+    taken = [(slot, *pending.pop()) for slot in slots[: len(pending)]]
+    for slot, _, job in taken:
+        hosts[slot].send("reset", job.task, job.seed)
+    camera, n_films = film
+    started = {}
+    for slot, order, job in taken:
+        obs, value = hosts[slot].receive()
+        frames = [obs.frames[camera]] if camera and order < n_films else None
+        started[slot] = Running(order, job, obs, value, time.perf_counter(), frames=frames)
+    return started
+
+
+def step_running(
+    hosts: list[Any],
+    running: dict[int, Running],
+    actions: list[np.ndarray | None],
     horizon: int,
-    condition: str,
-    video_camera: str | None = None,
-) -> tuple[list[Episode], list[np.ndarray], float]:
-    """Run `jobs` (at most one per host) to the end; returns episodes, videos, env seconds."""
-    started = time.perf_counter()
-    for host, job in zip(hosts, jobs):
-        host.send("reset", job.task, job.seed)
-    answers = [host.receive() for host in hosts[: len(jobs)]]
-    obs = [a[0] for a in answers]
-    values = [a[1] for a in answers]
-    actor.reset(len(jobs))
-    done = [False] * len(jobs)
-    steps, success = [0] * len(jobs), [False] * len(jobs)
-    finish = [0.0] * len(jobs)
-    frames = [[o.frames[video_camera]] if video_camera else [] for o in obs]
-    task_text = [instructions[job.task] for job in jobs]
-    env_seconds = 0.0
-    while not all(done):
-        actions = actor.act(obs, task_text)
-        t0 = time.perf_counter()
-        live = [i for i in range(len(jobs)) if not done[i]]
-        for i in live:
-            hosts[i].send("step", actions[i])
-        for i in live:
-            obs[i] = hosts[i].receive()
-            steps[i] += 1
-            if video_camera:
-                frames[i].append(obs[i].frames[video_camera])
-            if obs[i].success or steps[i] >= horizon:
-                done[i], success[i] = True, obs[i].success
-                finish[i] = time.perf_counter() - started
-        env_seconds += time.perf_counter() - t0
-    episodes = [Episode(j.task, j.index, j.seed, condition, values[i], success[i], steps[i], finish[i])
-                for i, j in enumerate(jobs)]  # fmt: skip
-    return episodes, [np.stack(f) for f in frames if f], env_seconds
+    camera: str | None,
+) -> list[int]:
+    """One env step in every running slot (all sent, then all received; `actions` in slot
+    order); returns the slots whose episode just ended (success or horizon)."""
+    live = sorted(running)
+    for slot, action in zip(live, actions):
+        hosts[slot].send("step", action)
+    ended = []
+    for slot in live:
+        r = running[slot]
+        r.obs, r.steps = hosts[slot].receive(), r.steps + 1
+        if r.frames is not None:
+            r.frames.append(r.obs.frames[camera])
+        if r.obs.success or r.steps >= horizon:
+            ended.append(slot)
+    return ended
 
 
 def run_rollouts(
@@ -175,23 +204,34 @@ def run_rollouts(
     video_camera: str | None = None,
     progress: bool = True,
 ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
-    """Every job, in waves of len(hosts); returns episodes, up to `videos` videos, timings."""
-    episodes: list[Episode] = []
-    recorded: list[tuple[Episode, np.ndarray]] = []
-    env_seconds = 0.0
-    before = clocks(actor)
+    """Every job on the env slots `hosts`; returns the episodes in job order, the videos of the
+    first `videos` jobs, and timings (env seconds, the actor's encode / policy seconds)."""
+    pending = list(enumerate(jobs))[::-1]
+    finished: list[tuple[Running, Episode]] = []
+    env_seconds, before = 0.0, clocks(actor)
+    actor.reset(len(hosts))
     bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
-    for start in range(0, len(jobs), len(hosts)):
-        wave = jobs[start : start + len(hosts)]
-        camera = video_camera if len(recorded) < videos else None
-        done, clips, seconds = run_wave(
-            hosts, wave, actor, instructions, horizon, condition, camera
-        )
-        env_seconds += seconds
-        episodes += done
-        recorded += list(zip(done, clips))[: max(0, videos - len(recorded))]
-        bar.update(len(wave))
-        bar.set_postfix(success=f"{np.mean([e.success for e in episodes]):.2f}")
+    t0 = time.perf_counter()
+    running = start_jobs(hosts, list(range(len(hosts))), pending, (video_camera, videos))
+    env_seconds += time.perf_counter() - t0
+    while running:
+        live = sorted(running)
+        actions = actor.act([running[s].obs for s in live],
+                            [instructions[running[s].job.task] for s in live], live)  # fmt: skip
+        t0 = time.perf_counter()
+        ended = step_running(hosts, running, actions, horizon, video_camera)
+        for slot in ended:
+            finished.append((running[slot], running.pop(slot).episode(condition)))
+        restarted = start_jobs(hosts, ended, pending, (video_camera, videos))
+        env_seconds += time.perf_counter() - t0
+        if restarted:
+            actor.restart(sorted(restarted))
+            running.update(restarted)
+        if ended:
+            bar.update(len(ended))
+            bar.set_postfix(success=f"{np.mean([e.success for _, e in finished]):.2f}")
     bar.close()
-    timings = {"env": env_seconds, **clocks_since(actor, before)}
-    return episodes, recorded, timings
+    finished.sort(key=lambda pair: pair[0].order)
+    episodes = [e for _, e in finished]
+    recorded = [(e, np.stack(r.frames)) for r, e in finished if r.frames is not None]
+    return episodes, recorded, {"env": env_seconds, **clocks_since(actor, before)}

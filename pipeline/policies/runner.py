@@ -3,7 +3,7 @@
 At each step the policy predicts a chunk of C actions; the action executed at step t averages
 every prediction made for t by the chunks of steps t-C+1 .. t, weighted exp(-0.01 i) with i = 0
 for the oldest (the temporal aggregation of ACT and BAKU).
-Shape legend: B environments, H history, V views, N tokens, D dim, P proprio, C chunk, A action.
+Shape legend: B environments, E of them acting now, H history, V views, N tokens, D dim, P proprio, C chunk, A action.
 """
 
 from __future__ import annotations
@@ -18,7 +18,10 @@ AGGREGATION_K = 0.01
 
 
 class PolicyRunner:
-    """Turns a `PolicyBundle` into `reset(n)` / `act(tokens, proprio, instructions)`."""
+    """Turns a `PolicyBundle` into `reset(n)` / `restart(envs)` / `act(tokens, proprio, ...)`.
+
+    Each environment keeps its own history and chunk queue, so an environment can start a new
+    episode while the others go on, and a call may act for any subset of the environments."""
 
     def __init__(self, bundle: PolicyBundle, aggregate: bool = True) -> None:
         self.bundle = bundle
@@ -28,21 +31,39 @@ class PolicyRunner:
         self.reset(1)
 
     def reset(self, n_envs: int) -> None:
-        """New episodes in all `n_envs` environments: clear histories and chunk queues."""
+        """`n_envs` environments, all starting new episodes."""
         self.n = n_envs
-        self.steps = 0
-        self._tokens: list[np.ndarray] = []
-        self._proprio: list[np.ndarray] = []
+        self._tokens: np.ndarray | None = None  # (B, H, V, N, D), made at the first tokens
+        self._proprio: np.ndarray | None = None  # (B, H, P)
         self._chunks = np.zeros(
             (n_envs, self.cfg.chunk, self.cfg.chunk, self.cfg.action_dim), np.float32
         )
         self._filled = np.zeros((n_envs, self.cfg.chunk), bool)  # which past chunks exist
+        self._fresh = np.ones(n_envs, bool)  # no step taken yet in the current episode
 
-    def _window(self, items: list[np.ndarray]) -> np.ndarray:
-        """The last H entries, the first repeated where the episode is shorter: (B, H, ...)."""
-        h = self.cfg.history
-        padded = [items[0]] * max(0, h - len(items)) + items[-h:]
-        return np.stack(padded, axis=1)
+    def restart(self, envs: list[int]) -> None:
+        """New episodes in `envs` only: clear their histories and chunk queues."""
+        envs = self._check_envs(envs)
+        self._fresh[envs] = True
+        self._chunks[envs], self._filled[envs] = 0.0, False
+
+    def _check_envs(self, envs: list[int] | None) -> np.ndarray:
+        index = np.arange(self.n) if envs is None else np.asarray(envs, dtype=np.int64)
+        if index.size and (index.min() < 0 or index.max() >= self.n):
+            raise InputError(f"envs {index.tolist()} outside 0..{self.n - 1} (reset({self.n}))")
+        return index
+
+    def _push(self, history: np.ndarray | None, envs: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Append `x` (len(envs), ...) to each env's last-H window; a new episode's first entry
+        fills its whole window (the first repeated where the episode is shorter than H)."""
+        if history is None:
+            history = np.zeros((self.n, self.cfg.history, *x.shape[1:]), np.float32)
+        fresh = self._fresh[envs]
+        rolled = np.roll(history[envs], -1, axis=1)
+        rolled[:, -1] = x
+        rolled[fresh] = x[fresh][:, None]
+        history[envs] = rolled
+        return history
 
     def _task(self, instructions: list[str]) -> np.ndarray:
         unknown = sorted({t for t in instructions if t not in self._task_index})
@@ -53,33 +74,42 @@ class PolicyRunner:
         return self.bundle.task_embeddings[[self._task_index[t] for t in instructions]]
 
     def act(
-        self, tokens: np.ndarray | None, proprio: np.ndarray, instructions: list[str]
+        self,
+        tokens: np.ndarray | None,
+        proprio: np.ndarray,
+        instructions: list[str],
+        envs: list[int] | None = None,
     ) -> np.ndarray:
-        """(B, V, N, D) tokens (None if blind), (B, P) raw proprio -> (B, A) raw actions."""
-        if len(proprio) != self.n:
-            raise InputError(f"act got {len(proprio)} environments after reset({self.n})")
+        """(E, V, N, D) tokens (None if blind), (E, P) raw proprio of the E environments `envs`
+        (all of them when None) -> (E, A) raw actions."""
+        index = self._check_envs(envs)
+        if len(proprio) != len(index) or len(instructions) != len(index):
+            raise InputError(f"act got {len(proprio)} observations and {len(instructions)} "
+                             f"instructions for {len(index)} environments")  # fmt: skip
         if tokens is not None and self.cfg.kind != "blind":
-            self._tokens.append(np.asarray(tokens, np.float32))
-        self._proprio.append(self.bundle.proprio_norm(np.asarray(proprio, np.float32)))
+            self._tokens = self._push(self._tokens, index, np.asarray(tokens, np.float32))
+        norm = self.bundle.proprio_norm(np.asarray(proprio, np.float32))
+        self._proprio = self._push(self._proprio, index, norm)
+        seen = self._tokens[index] if self._tokens is not None else None
         with torch.inference_mode():
             chunks = self.bundle.model(
-                torch.from_numpy(self._window(self._tokens)) if self._tokens else None,
-                torch.from_numpy(self._window(self._proprio)),
+                torch.from_numpy(seen) if seen is not None else None,
+                torch.from_numpy(self._proprio[index]),
                 torch.from_numpy(self._task(instructions)),
-            )[:, -1].numpy()  # (B, C, A): the chunk of the current step
-        self.steps += 1
-        return self.bundle.action_norm.inverse(self._next(chunks))
+            )[:, -1].numpy()  # (E, C, A): the chunk of the current step
+        self._fresh[index] = False
+        return self.bundle.action_norm.inverse(self._next(chunks, index))
 
-    def _next(self, chunk: np.ndarray) -> np.ndarray:
-        """Push the newest chunk and return the (aggregated) normalised action for now: (B, A)."""
+    def _next(self, chunk: np.ndarray, envs: np.ndarray) -> np.ndarray:
+        """Push each env's newest chunk; return its (aggregated) normalised action now: (E, A)."""
         if not self.aggregate:
             return chunk[:, 0]
-        self._chunks = np.roll(self._chunks, -1, axis=1)
-        self._filled = np.roll(self._filled, -1, axis=1)
-        self._chunks[:, -1], self._filled[:, -1] = chunk, True
+        queue, filled = np.roll(self._chunks[envs], -1, axis=1), np.roll(self._filled[envs], -1, axis=1)
+        queue[:, -1], filled[:, -1] = chunk, True
+        self._chunks[envs], self._filled[envs] = queue, filled
         c = self.cfg.chunk
         # the chunk made i steps ago (slot c-1-i) predicts now at its offset i
         ages = np.arange(c - 1, -1, -1)  # slot j was made ages[j] steps ago
-        predictions = self._chunks[:, np.arange(c), ages]  # (B, C, A), oldest first
-        weights = np.exp(-AGGREGATION_K * np.arange(c))[None, :] * self._filled  # oldest weight 1
+        predictions = queue[:, np.arange(c), ages]  # (E, C, A), oldest first
+        weights = np.exp(-AGGREGATION_K * np.arange(c))[None, :] * filled  # oldest weight 1
         return (predictions * weights[..., None]).sum(1) / weights.sum(1, keepdims=True)

@@ -1,9 +1,9 @@
-"""The evaluate stage's rollout waves run by Ray actors, each with its own envs, encoder and policy.
+"""The evaluate stage's rollouts run by Ray actors, each with its own envs, encoder and policy.
 
-A wave is the same `envs` episodes a local run steps in lockstep; an actor runs it whole, envs in
-its own process, and the driver gathers the waves in order. The encoder and the policy see the
-same batches as in a local run, so with the same thread count the episodes are the same; the
-videos are those of the same leading waves. A crashed actor is restarted and its wave rerun once.
+The jobs are cut into chunks of `envs`; an actor runs a chunk whole on its own `envs` env slots,
+as a local run does (an env that finishes starts the chunk's next job), and the driver gathers
+the chunks in job order. The videos are those of the first jobs, as in a local run. A crashed
+actor is restarted and its chunk rerun once.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from pipeline.envs.base import RenderSettings
 from pipeline.eval.rollout import Episode, Job
 from pipeline.scale.ray_cluster import connect, start_actors, worker_failed
 
-Wave = tuple[list[Episode], list[np.ndarray], float, dict[str, float]]
-"""A wave's episodes, its videos, env seconds and the actor's encode / policy seconds."""
+Chunk = tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]
+"""A chunk's episodes, its videos and its timings, as `run_rollouts` returns them."""
 
 
 class RolloutActor:
@@ -60,7 +60,7 @@ class RolloutActor:
             self.scene = (condition, pool, settings)
         return self.hosts
 
-    def wave(
+    def chunk(
         self,
         condition: str,
         pool: str,
@@ -68,17 +68,15 @@ class RolloutActor:
         jobs: list[Job],
         instructions: dict[str, str],
         horizon: int,
+        videos: int,
         video_camera: str | None,
-    ) -> Wave:
-        """Run `jobs` in lockstep to the end, as `run_wave` does in a local run."""
-        from pipeline.eval.rollout import clocks, clocks_since, run_wave
+    ) -> Chunk:
+        """Run `jobs` on this actor's env slots, as `run_rollouts` does in a local run."""
+        from pipeline.eval.rollout import run_rollouts
 
-        before = clocks(self.actor)
         hosts = self._hosts(condition, pool, settings, len(jobs))
-        episodes, clips, env_seconds = run_wave(
-            hosts, jobs, self.actor, instructions, horizon, condition, video_camera
-        )
-        return episodes, clips, env_seconds, clocks_since(self.actor, before)
+        return run_rollouts(hosts[: len(jobs)], jobs, self.actor, instructions, horizon,
+                            condition, videos, video_camera, progress=False)  # fmt: skip
 
 
 class RayRollouts:
@@ -111,25 +109,24 @@ class RayRollouts:
         video_camera: str | None,
         progress: bool = True,
     ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
-        """Every job in waves of `envs`; returns what `run_rollouts` returns."""
+        """Every job in chunks of `envs`; returns what `run_rollouts` returns."""
         from ray.util import ActorPool
 
-        waves = [jobs[i : i + envs] for i in range(0, len(jobs), envs)]
-        # a local run films a wave while fewer than `videos` clips are kept: the leading waves
-        cameras = [video_camera if i * envs < videos else None for i in range(len(waves))]
+        chunks = [jobs[i : i + envs] for i in range(0, len(jobs), envs)]
+        # the first `videos` jobs are filmed, as in a local run
+        films = [min(len(c), max(0, videos - i * envs)) for i, c in enumerate(chunks)]
         episodes: list[Episode] = []
         recorded: list[tuple[Episode, np.ndarray]] = []
         timings: dict[str, float] = {"env": 0.0}
         bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
-        submit = lambda actor, w: actor.wave.remote(  # noqa: E731
-            condition, pool, settings, waves[w], instructions, horizon, cameras[w]
+        submit = lambda actor, c: actor.chunk.remote(  # noqa: E731
+            condition, pool, settings, chunks[c], instructions, horizon, films[c], video_camera
         )
         try:
-            results = ActorPool(self.actors).map(submit, range(len(waves)))
-            for done, clips, env_seconds, spent in results:
+            results = ActorPool(self.actors).map(submit, range(len(chunks)))
+            for done, clips, spent in results:
                 episodes += done
-                recorded += list(zip(done, clips, strict=False))[: max(0, videos - len(recorded))]
-                timings["env"] += env_seconds
+                recorded += clips
                 for key, value in spent.items():
                     timings[key] = timings.get(key, 0.0) + value
                 bar.update(len(done))

@@ -24,6 +24,7 @@ dim, N = h * w patches, G = GEOMETRY_DIM.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -83,24 +84,36 @@ class SlotEncoder:
     def reset(self, n_streams: int) -> None:
         """Stateless by default: nothing to clear."""
 
-    def encode(self, frames: np.ndarray, seg: np.ndarray | None = None) -> np.ndarray:
+    def restart(self, streams: Sequence[int]) -> None:
+        """Stateless by default: nothing to clear."""
+
+    def encode(
+        self,
+        frames: np.ndarray,
+        seg: np.ndarray | None = None,
+        streams: Sequence[int] | None = None,
+    ) -> np.ndarray:
         """(B, H, W, 3) uint8 [+ (B, H, W) ids] -> (B, K, D) float32."""
-        return self.encode_with_masks(frames, seg)[0]
+        return self.encode_with_masks(frames, seg, streams)[0]
 
     def encode_with_masks(
-        self, frames: np.ndarray, seg: np.ndarray | None = None
+        self,
+        frames: np.ndarray,
+        seg: np.ndarray | None = None,
+        streams: Sequence[int] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """-> tokens (B, K, D [+ G]) float32 and masks (B, K, h, w) float32 on the patch grid."""
+        """-> tokens (B, K, D [+ G]) float32 and masks (B, K, h, w) float32 on the patch grid;
+        `streams` (stateful encoders): the stream of each frame, all in order when None."""
         with torch.inference_mode():
             features = self.backbone(frames)
-            tokens, masks = self._slots(features, seg)
+            tokens, masks = self._slots(features, seg, streams)
             masks = masks.reshape(len(frames), *self.mask_shape).float()
             if self.geometry:
                 tokens = torch.cat([tokens.float(), mask_geometry(masks)], dim=-1)
         return tokens.float().numpy(), masks.numpy()
 
     def _slots(
-        self, features: torch.Tensor, seg: np.ndarray | None
+        self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         raise NotImplementedError
 
@@ -168,7 +181,7 @@ class KMeansSlots(SlotEncoder):
         self.iters = iters
 
     def _slots(
-        self, features: torch.Tensor, seg: np.ndarray | None
+        self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         assign = kmeans(torch.nn.functional.normalize(features, dim=-1), self.n_slots, self.iters)
         masks = torch.nn.functional.one_hot(assign, self.n_slots).permute(0, 2, 1).float()
@@ -194,7 +207,7 @@ class OracleSlots(SlotEncoder):
         )
 
     def _slots(
-        self, features: torch.Tensor, seg: np.ndarray | None
+        self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         if seg is None:
             raise InputError(
@@ -238,26 +251,50 @@ class LearnedSlots(SlotEncoder):
         )
         self.model, self.video, self.masks = model, video, masks
         self.stateful = video
-        self._state: torch.Tensor | None = None
         self._generator = torch.Generator().manual_seed(0)
+        self.reset(1)
 
     def reset(self, n_streams: int) -> None:
-        """New episodes: VIDEOSAUR forgets its slots (and re-seeds a random initializer)."""
-        self._state, self._streams = None, n_streams
-        self._generator.manual_seed(0)
+        """`n_streams` new episodes: VIDEOSAUR forgets every stream's slots."""
+        self._state = None  # (n_streams, K, S): the slots predicted for each stream's next frame
+        self._fresh = np.ones(n_streams, bool)  # streams whose next frame starts an episode
+
+    def restart(self, streams: Sequence[int]) -> None:
+        """New episodes in `streams`: their next frame starts from the initializer."""
+        self._fresh[self._stream_index(streams, len(streams))] = True
+
+    def _stream_index(self, streams: Sequence[int] | None, n_frames: int) -> np.ndarray:
+        n = len(self._fresh)
+        index = np.arange(n_frames) if streams is None else np.asarray(streams, np.int64)
+        if len(index) != n_frames or (index.size and (index.min() < 0 or index.max() >= n)):
+            raise InputError(f"{n_frames} frames for streams {index.tolist()}, but "
+                             f"reset({n}) started streams 0..{n - 1}; call reset")  # fmt: skip
+        return index
+
+    def _initial(self, streams: np.ndarray) -> torch.Tensor:
+        """Each stream's initial slots: (E, K, S). A stream starting an episode draws them as
+        the first frame of an encode-stage episode does (one stream, the generator at seed 0)."""
+        rows = [
+            self.model.initializer(1, self._generator.manual_seed(0))[0]
+            if self._fresh[s]
+            else self._state[s]
+            for s in streams
+        ]
+        return torch.stack(rows)
 
     def _slots(
-        self, features: torch.Tensor, seg: np.ndarray | None
+        self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         if not self.video:
             out = self.model.group(features, generator=self._generator.manual_seed(0))
         else:
-            if self._state is not None and len(self._state) != len(features):
-                raise InputError(
-                    f"{len(self._state)} streams are running, got {len(features)} frames; call reset"
-                )
-            out = self.model.step(features, self._state, self._generator)
-            self._state = out["predicted"]
+            index = self._stream_index(streams, len(features))
+            out = self.model.step(features, self._initial(index), self._generator)
+            if self._state is None:
+                shape = (len(self._fresh), *out["predicted"].shape[1:])
+                self._state = out["predicted"].new_zeros(shape)
+            self._state[index] = out["predicted"]
+            self._fresh[index] = False
         masks = (
             self.model.decoder(out["slots"])["masks"] if self.masks == "decoder" else out["masks"]
         )

@@ -58,6 +58,48 @@ def test_expert_through_the_loop_succeeds(tiny_store, workers, envs):
     assert timings["env"] > 0
 
 
+class SpyExpert(ExpertActor):
+    """The expert, recording which env slots it was asked to act for and which restarted."""
+
+    def reset(self, n_envs: int) -> None:
+        super().reset(n_envs)
+        self.calls: list[list[int]] = []
+        self.restarts: list[list[int]] = []
+
+    def restart(self, envs: list[int]) -> None:
+        self.restarts.append(list(envs))
+
+    def act(self, observations, instructions, envs):
+        assert len(observations) == len(instructions) == len(envs)
+        self.calls.append(list(envs))
+        return super().act(observations, instructions, envs)
+
+
+def test_a_finished_env_starts_the_next_job_and_is_never_acted_for(tiny_store):
+    """Five jobs on two env slots: each slot takes the next job as soon as its episode ends,
+    the actor sees only running slots, and each episode is the one its job gives alone."""
+    demos = DemoStore(tiny_store)
+    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=3))[:5]
+    args = (demos.attrs["instructions"], 150, "id")
+    hosts = start_hosts(0, 2, "id", "train", demo_settings(demos))
+    spy = SpyExpert()
+    try:
+        episodes, videos, _ = run_rollouts(hosts, jobs, spy, *args, videos=3,
+                                           video_camera="corner2", progress=False)  # fmt: skip
+        alone = [run_rollouts(hosts[:1], [job], ExpertActor(), *args, progress=False)[0][0]
+                 for job in jobs]  # fmt: skip
+    finally:
+        for host in hosts:
+            host.close()
+    assert [(e.task, e.index) for e in episodes] == [(j.task, j.index) for j in jobs]
+    assert [(e.success, e.steps) for e in episodes] == [(e.success, e.steps) for e in alone]
+    assert sum(len(envs) for envs in spy.calls) == sum(e.steps for e in episodes)
+    assert len(spy.calls) < sum(e.steps for e in episodes[:2]) + max(e.steps for e in episodes)
+    assert sum(map(len, spy.restarts)) == 3  # jobs 3..5 started on freed slots
+    assert [(e.task, e.index) for e, _ in videos] == [(j.task, j.index) for j in jobs[:3]]
+    assert [len(clip) for _, clip in videos] == [e.steps + 1 for e in episodes[:3]]
+
+
 def test_expert_evaluation_writes_tables(tiny_store, tmp_path):
     params = Params(evaluate=EVAL)
     summary = evaluate(params, EXPERT, 0, tmp_path / "e", tiny_store, progress=False)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from pipeline.errors import InputError
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
 from pipeline.policies.normalize import Normalizer
@@ -167,7 +168,7 @@ def test_runner_history_reset_and_aggregation():
     first = [runner.act(t, p, tasks) for t, p in obs]
     assert first[0].shape == (2, 3)
     runner.reset(2)
-    assert runner.steps == 0 and not runner._filled.any()
+    assert runner._fresh.all() and not runner._filled.any()
     again = [runner.act(t, p, tasks) for t, p in obs]
     for a, b in zip(first, again, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)  # reset forgets everything
@@ -178,14 +179,42 @@ def test_runner_history_reset_and_aggregation():
         runner.act(*obs[0], ["fly"] * 2)
 
 
+def test_runner_envs_restart_and_act_on_their_own():
+    """An env that starts a new episode acts as it would in a fresh runner, the others go on as
+    if nothing happened, and acting for a subset gives those envs what acting for all gives."""
+    cfg = small("global", views=1)
+    bundle = bundle_for(cfg)
+    rng = np.random.default_rng(1)
+    tokens = rng.normal(size=(6, 3, 1, 1, 32)).astype(np.float32)  # (T, B, V, N, D)
+    proprio = rng.normal(size=(6, 3, 4)).astype(np.float32)
+    tasks = ["open the drawer", "press the button", "open the drawer"]
+    together, apart = PolicyRunner(bundle), [PolicyRunner(bundle) for _ in range(3)]
+    together.reset(3)
+    for alone in apart:
+        alone.reset(1)
+    for t in range(6):
+        if t == 3:  # env 1 starts over; envs 0 and 2 go on
+            together.restart([1])
+            apart[1].reset(1)
+        envs = [0, 1, 2] if t % 2 == 0 else [2, 1]  # a subset, out of order, on odd steps
+        got = together.act(tokens[t, envs], proprio[t, envs], [tasks[e] for e in envs], envs)
+        for row, e in enumerate(envs):
+            want = apart[e].act(tokens[t, [e]], proprio[t, [e]], [tasks[e]])
+            np.testing.assert_allclose(got[row], want[0], rtol=1e-5, atol=1e-5)
+    with pytest.raises(InputError, match="outside 0..2"):
+        together.act(tokens[0, :1], proprio[0, :1], tasks[:1], [3])
+    with pytest.raises(InputError, match="for 2 environments"):
+        together.act(tokens[0], proprio[0], tasks, [0, 1])
+
+
 def test_aggregation_weights_match_the_formula():
     cfg = small("blind", chunk=3)
     runner = PolicyRunner(bundle_for(cfg))
     runner.reset(1)
     chunks = [np.full((1, 3, 3), v, np.float32) for v in (1.0, 2.0, 3.0)]
     for c in chunks[:2]:
-        runner._next(c)
-    got = runner._next(chunks[2])
+        runner._next(c, np.array([0]))
+    got = runner._next(chunks[2], np.array([0]))
     w = np.exp(-0.01 * np.arange(3))
     np.testing.assert_allclose(got[0], np.full(3, (w * [1, 2, 3]).sum() / w.sum()), rtol=1e-6)
 

@@ -94,6 +94,27 @@ def test_videosaur_is_stateful_across_calls():
         enc.encode(FRAMES)
 
 
+def test_videosaur_streams_restart_on_their_own():
+    """A stream that starts a new episode gets what a single-stream run gives (the encode
+    stage's first frame); the other stream goes on as if alone."""
+    enc = ENCODERS.get("videosaur")(EncoderOptions(random_init=True, image_size=64))
+    enc.reset(1)
+    fresh_1 = enc.encode(FRAMES[1:])[0]  # frame 1 as an episode's first frame
+    enc.reset(1)
+    enc.encode(FRAMES[:1])
+    second_0 = enc.encode(FRAMES[:1])[0]  # frame 0 seen twice in one episode
+    enc.reset(2)
+    enc.encode(FRAMES, streams=[0, 1])
+    enc.restart([1])
+    both = enc.encode(FRAMES[::-1], streams=[1, 0])  # stream 1 sees frame 1, stream 0 frame 0
+    np.testing.assert_allclose(both[0], fresh_1, atol=1e-5)
+    np.testing.assert_allclose(both[1], second_0, atol=1e-5)
+    only = enc.encode(FRAMES[:1], streams=[1])  # a subset steps only its own streams
+    assert only.shape == (1, *enc.token_shape)
+    with pytest.raises(ValueError, match="streams"):
+        enc.encode(FRAMES[:1], streams=[2])
+
+
 def test_oracle_slots_need_segmentation():
     enc = ENCODERS.get("oracle_slots")(EncoderOptions(random_init=True, image_size=64))
     assert enc.needs_segmentation

@@ -1,0 +1,73 @@
+"""Evaluate throughput: this tree against an older commit's on the same work, and a bare loop.
+
+Each side runs `evaluate_probe.py` in its own process, interleaved, `MANIREP_BENCH_REPEATS`
+times (default 3): the rollout loop of this tree, of the commit `MANIREP_BENCH_OLD` (default
+63f6a22, the last one whose env slots waited for the slowest episode of a wave and encoded
+finished envs), and the bare loop (same env steps, renders, encoder and policy steps, nothing
+around them). Prints median env steps/s, new/old and new/bare, and checks that every side did
+the same env steps with the same successes.
+
+Run: `pytest tests/bench/bench_evaluate.py -m bench -s`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+PROBE = Path(__file__).with_name("evaluate_probe.py")
+OLD = os.environ.get("MANIREP_BENCH_OLD", "63f6a22")
+REPEATS = int(os.environ.get("MANIREP_BENCH_REPEATS", "3"))
+WORKLOADS = {  # name -> (rollouts per task, env slots, worker processes, horizon)
+    "default profile: 4 per task, 12 envs, 2 workers": (4, 12, 2, 200),
+    "more rollouts: 10 per task, 12 envs, 2 workers": (10, 12, 2, 200),
+}
+
+
+def tree_at(commit: str, into: Path) -> Path:
+    """The `pipeline` package of `commit`, unpacked into `into`."""
+    into.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", commit, "pipeline"], cwd=REPO, capture_output=True,
+                             check=True).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def probe(tree: Path, mode: str, workload: tuple[int, ...], cwd: Path) -> dict:
+    """One timed run of the probe with `tree`'s `pipeline` first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(tree), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    done = subprocess.run([sys.executable, str(PROBE), mode, *map(str, workload)], cwd=cwd,
+                          env=env, capture_output=True, text=True, timeout=1800)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.bench
+def test_evaluate_against_the_old_loop_and_a_bare_loop(tmp_path):
+    trees = {"old": tree_at(OLD, tmp_path / "old"), "new": REPO, "bare": REPO}
+    for name, workload in WORKLOADS.items():
+        runs: dict[str, list[dict]] = {side: [] for side in trees}
+        for _ in range(REPEATS):
+            for side, tree in trees.items():
+                mode = "bare" if side == "bare" else "pipeline"
+                runs[side].append(probe(tree, mode, workload, tmp_path))
+        work = {side: {(r["steps"], r["successes"]) for r in rs} for side, rs in runs.items()}
+        assert len(set().union(*work.values())) == 1, f"the sides did different work: {work}"
+        rate = {side: statistics.median(r["steps"] / r["seconds"] for r in rs)
+                for side, rs in runs.items()}  # fmt: skip
+        steps, successes = next(iter(work["new"]))
+        print(f"\n{name}: {steps} env steps, {successes} successes, median of {REPEATS}")
+        for side in trees:
+            print(f"  {side:5s} {rate[side]:6.1f} env steps/s")
+        print(f"  new / old  {rate['new'] / rate['old']:.2f}")
+        print(f"  new / bare {rate['new'] / rate['bare']:.2f}")
+        timings = runs["new"][0].get("timings", {})
+        print("  new, where the time went (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))
