@@ -221,7 +221,8 @@ def run_rollouts(
         t0 = time.perf_counter()
         ended = step_running(hosts, running, actions, horizon, video_camera)
         for slot in ended:
-            finished.append((running[slot], running.pop(slot).episode(condition)))
+            done = running.pop(slot)
+            finished.append((done, done.episode(condition)))
         restarted = start_jobs(hosts, ended, pending, (video_camera, videos))
         env_seconds += time.perf_counter() - t0
         if restarted:

@@ -274,13 +274,12 @@ class LearnedSlots(SlotEncoder):
     def _initial(self, streams: np.ndarray) -> torch.Tensor:
         """Each stream's initial slots: (E, K, S). A stream starting an episode draws them as
         the first frame of an encode-stage episode does (one stream, the generator at seed 0)."""
-        rows = [
+        first = (
             self.model.initializer(1, self._generator.manual_seed(0))[0]
-            if self._fresh[s]
-            else self._state[s]
-            for s in streams
-        ]
-        return torch.stack(rows)
+            if self._fresh[streams].any()
+            else None
+        )
+        return torch.stack([first if self._fresh[s] else self._state[s] for s in streams])
 
     def _slots(
         self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None

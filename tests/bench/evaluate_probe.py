@@ -111,9 +111,10 @@ def bare(per_task: int, envs: int, horizon: int) -> dict:
     started = time.perf_counter()
     for first in range(0, len(all_jobs), envs):
         batch = all_jobs[first : first + envs]
-        envs_now = [built.setdefault((k, j.task), MetaWorldEnv(j.task, settings))
-                    if (k, j.task) not in built else built[(k, j.task)]
-                    for k, j in enumerate(batch)]  # fmt: skip
+        for k, job in enumerate(batch):
+            if (k, job.task) not in built:
+                built[(k, job.task)] = MetaWorldEnv(job.task, settings)
+        envs_now = [built[(k, job.task)] for k, job in enumerate(batch)]
         states = [env.reset(j.seed) for env, j in zip(envs_now, batch)]
         runner.reset(len(batch))
         live = list(range(len(batch)))
