@@ -148,6 +148,8 @@ class Layout:
     """Widths of the SlotMixer renderer MLP (ours: (decoder_hidden,) * 3)."""
     out_dim: int | None = None
     """Width of VIDEOSAUR's decoder output (ours: D + N)."""
+    mixer_norms: bool = False
+    """SlotMixer LayerNorms on memory, queries and keys (VIDEOSAUR's `use_layer_norms`)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -168,14 +168,13 @@ def build_backbone(
         network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
     elif name == "dinov2_vitb14":
-        from pipeline.encoders.families.dinov2 import PREPROCESS, SIZE, Tokens, dinov2_vitb14
+        from pipeline.encoders.families.dinov2 import Tokens, dinov2_vitb14
 
-        if stride != 14 or image_size != SIZE:
-            raise InputError(
-                f"DINOv2 runs at stride 14 and {SIZE} px, got {stride} and {image_size}"
-            )
-        vit, sha = dinov2_vitb14(options)
-        network, dim, preprocess = Tokens(vit, cls=False), 768, PREPROCESS
+        if stride != 14:
+            raise InputError(f"DINOv2 runs at stride 14, got {stride}")
+        vit, sha = dinov2_vitb14(options, image_size)
+        network, dim = Tokens(vit, cls=False), 768
+        preprocess = Preprocess(resize=image_size, crop=image_size, interpolation="bicubic")
     else:
         raise InputError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
     side = math.ceil(preprocess.crop / stride)

@@ -12,7 +12,9 @@ K tokens per frame plus K masks on the patch grid (`mask_shape = (K, h, w)`):
 - `dinosaur` / `videosaur`: a checkpoint folder of `manirep pretrain` (`extra['checkpoint']`, or
   `weights`); VIDEOSAUR is stateful: `reset(n)` starts n streams, each `encode` call is one step.
 - `dinosaur_dinov2` / `videosaur_dinov2`: released checkpoints (`.ckpt`, `extra['checkpoint']`
-  or `weights`) over DINOv2 ViT-B/14 at 224 px; `extra['slots']` gives their slot count.
+  or `weights`) over DINOv2 ViT-B/14 at the size they were trained at (their decoder's grid x 14:
+  224 px for DINOSAUR on COCO, 518 px for VIDEOSAUR on YT-VIS), reading the last block without
+  the final norm as they do; `extra['slots']` gives their slot count.
 Every slot token is the slot vector followed by its mask's geometry on the patch grid (centroid
 x and y in [-1, 1], spread x and y, area fraction; `GEOMETRY_DIM` values), so a policy can tell
 where each slot is even when the backbone's features carry little position; `extra.geometry:
@@ -24,6 +26,7 @@ dim, N = h * w patches, G = GEOMETRY_DIM.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +36,7 @@ import torch
 from torch import nn
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
+from pipeline.encoders.families.dinov2 import load_block_weights
 from pipeline.encoders.torch_encoder import freeze
 from pipeline.encoders.weights import sha256_file
 from pipeline.errors import InputError, UnknownNameError
@@ -422,18 +426,17 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
             "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)"
         )
     model, vit_state = load_released(path, video, n_slots, int(options.extra.get("iters", 3)))
-    backbone = build_backbone(
-        "dinov2_vitb14", 14, 224, options.extra.get("backbone_weights"), random_init=bool(vit_state)
-    )
+    side = math.isqrt(model.n_patches)
+    if side * side != model.n_patches:
+        raise InputError(f"{path} decodes {model.n_patches} patches, not a square grid")
+    # the image size the model was trained at: its decoder's grid times the patch size
+    backbone = build_backbone("dinov2_vitb14", 14, 14 * side,
+                              options.extra.get("backbone_weights"), random_init=bool(vit_state))  # fmt: skip
     if vit_state:
-        result = backbone.network.vit.load_state_dict(vit_state, strict=False)
-        if result.missing_keys:
-            raise UnknownNameError(f"{path}: backbone weights lack {result.missing_keys[:5]}...")
-    if model.n_patches != backbone.grid[0] * backbone.grid[1]:
-        raise InputError(
-            f"{path} decodes {model.n_patches} patches; DINOv2 at 224 px gives "
-            f"{backbone.grid[0] * backbone.grid[1]}"
-        )
+        try:
+            load_block_weights(backbone.network.vit, vit_state)
+        except UnknownNameError as error:
+            raise UnknownNameError(f"{path}: {error.args[0]}") from None
     describe = {"checkpoint": str(path), "released": True}
     return _learned(name, backbone, model, sha256_file(path), video, options, describe)
 

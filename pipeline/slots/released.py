@@ -133,6 +133,7 @@ def build_released(
             logit_scale=(slot_dim // heads) ** 0.5,
             renderer_dims=tuple(w.shape[0] for w in _linears(state, "decoder.renderer.")),
             out_dim=state["decoder.output_transform.weight"].shape[0],
+            mixer_norms="decoder.norm_q.weight" in state,
             **widths,
         )
         model = Videosaur(cfg, feat_dim, state["decoder.pos_emb"].shape[1], layout)

@@ -117,8 +117,13 @@ class SlotMixerDecoder(nn.Module):
         hidden: int = 512,
         logit_scale: float | None = None,
         renderer_dims: tuple[int, ...] | None = None,
+        norms: bool = False,
     ) -> None:
         super().__init__()
+        # VIDEOSAUR's `use_layer_norms`: LayerNorms on the allocator's memory and on the inputs
+        # of to_q / to_k; the slots are mixed raw either way
+        norm = (lambda dim: nn.LayerNorm(dim)) if norms else (lambda dim: nn.Identity())
+        self.norm_memory, self.norm_q, self.norm_k = norm(slot_dim), norm(embed_dim), norm(slot_dim)
         self.allocator = Transformer(
             embed_dim, allocator_layers, heads, hidden, slot_dim, logit_scale
         )
@@ -137,8 +142,9 @@ class SlotMixerDecoder(nn.Module):
 
     def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
         pos = self.pos_emb.expand(len(slots), -1, -1)
-        queries = self.allocator(pos, memory=slots)
-        dots = torch.einsum("bne,bke->bnk", self.to_q(queries), self.to_k(slots)) * self.scale
+        queries = self.allocator(pos, memory=self.norm_memory(slots))
+        q, k = self.to_q(self.norm_q(queries)), self.to_k(self.norm_k(slots))
+        dots = torch.einsum("bne,bke->bnk", q, k) * self.scale
         attn = dots.softmax(dim=-1)  # (B, N, K)
         mixed = torch.einsum("bnk,bks->bns", attn, slots) + pos
         recon = self.output_transform(F.relu(self.renderer(mixed)))
@@ -187,7 +193,7 @@ class Videosaur(SlotModel):
         elif cfg.decoder in ("auto", "slotmixer"):
             self.decoder = SlotMixerDecoder(
                 s, out_dim, s, n_patches, cfg.allocator_layers, cfg.predictor_heads,
-                cfg.decoder_hidden, scale, layout.renderer_dims,
+                cfg.decoder_hidden, scale, layout.renderer_dims, layout.mixer_norms,
             )  # fmt: skip
         else:
             raise InputError(f"unknown VIDEOSAUR decoder {cfg.decoder!r}; known: mlp, slotmixer")
