@@ -76,10 +76,18 @@ pretrain:
     image_size: 224
     n_slots: 10
     slot_dim: 128
-    iters: 3
+    # the paper's 3 iterations, as official VIDEOSAUR runs them: 3 on an episode's first frame, 2 after
+    first_iters: 3
+    iters: 2
     init: random
     straight_through: false
     slot_mlp: false          # VIDEOSAUR's video configs: slot attention without the residual MLP
+    # official VIDEOSAUR (ytvis_dinov2.yml): loss weights, similarity temperature, SlotMixer norms
+    sim_weight: 0.1
+    featrec_weight: 1.0
+    sim_temperature: 0.15
+    mixer_norms: true
+    gru_normed_hidden: true
     decoder_hidden: 512
     decoder_layers: 3
     predictor_layers: 1

@@ -59,7 +59,11 @@ class SlotArch:
     slot_dim: int = 128
     """S (paper: 128)."""
     iters: int = 3
-    """Slot-attention iterations per frame (paper: 3)."""
+    """Slot-attention iterations per frame (paper: 3); with `first_iters`, on every frame after
+    an episode's (or clip's) first."""
+    first_iters: int = 0
+    """VIDEOSAUR: iterations on the first frame, where the slots start from the initializer
+    (official VIDEOSAUR: 3, then `iters` 2); 0 runs `iters` on every frame."""
     init: Literal["learned", "random"] = "learned"
     """learned: one query per slot (BO-QSA); random: a Gaussian draw (Locatello et al.)."""
     straight_through: bool = True
@@ -83,6 +87,9 @@ class SlotArch:
     """SlotMixer allocator blocks (paper: 2, hidden 512, 4 heads)."""
     slot_mlp: bool = True
     """The residual MLP after slot attention's GRU (VIDEOSAUR's video models leave it out)."""
+    gru_normed_hidden: bool = False
+    """Slot attention's GRU gets the LayerNormed slots as its hidden state, as VIDEOSAUR's code
+    does (its DINOSAUR too); false: the raw slots, as OCL's DINOSAUR."""
     predictor_norm: bool = False
     """VIDEOSAUR: a LayerNorm on the predictor's output (SAVi's post-norm predictor). Without it
     the slots handed from frame to frame grew here by ~18 a frame (norm 22 at frame 0, 1,000 at
@@ -90,7 +97,12 @@ class SlotArch:
     sim_temperature: float = 0.075
     """Temperature of the temporal similarity target softmax (VIDEOSAUR)."""
     featrec_weight: float = 0.1
-    """Weight of VIDEOSAUR's feature reconstruction loss next to the temporal similarity loss."""
+    """Weight of VIDEOSAUR's feature reconstruction loss (official: 1.0)."""
+    sim_weight: float = 1.0
+    """Weight of VIDEOSAUR's temporal similarity loss (official: 0.1)."""
+    mixer_norms: bool = False
+    """SlotMixer LayerNorms on the allocator's memory and the inputs of to_q / to_k (official
+    VIDEOSAUR's `use_layer_norms`: true)."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -106,11 +118,19 @@ class SlotArch:
             "allocator_layers",
         )
         check_positive(self, positive)
-        if self.sim_temperature <= 0 or self.featrec_weight < 0:
+        if self.sim_temperature <= 0 or self.featrec_weight < 0 or self.sim_weight < 0:
             raise InputError(
-                f"sim_temperature must be positive and featrec_weight >= 0, got "
-                f"{self.sim_temperature}, {self.featrec_weight}"
+                f"sim_temperature must be positive, featrec_weight and sim_weight >= 0, got "
+                f"{self.sim_temperature}, {self.featrec_weight}, {self.sim_weight}"
             )
+        if self.first_iters < 0:
+            raise InputError(f"first_iters must be >= 0 (0: iters on every frame), got {self.first_iters}")
+        video_only = {"first_iters": self.first_iters != 0, "mixer_norms": self.mixer_norms,
+                      "sim_weight": self.sim_weight != 1.0}  # fmt: skip
+        if self.model != "videosaur" and any(video_only.values()):
+            named = [k for k, v in video_only.items() if v]
+            raise InputError(f"{named} set VIDEOSAUR's frame-to-frame grouping and decoder; "
+                             f"model {self.model!r} has neither")  # fmt: skip
         if self.model == "dinosaur" and self.decoder == "slotmixer":
             raise InputError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
         if self.predictor_norm and self.model != "videosaur":
@@ -148,8 +168,6 @@ class Layout:
     """Widths of the SlotMixer renderer MLP (ours: (decoder_hidden,) * 3)."""
     out_dim: int | None = None
     """Width of VIDEOSAUR's decoder output (ours: D + N)."""
-    mixer_norms: bool = False
-    """SlotMixer LayerNorms on memory, queries and keys (VIDEOSAUR's `use_layer_norms`)."""
 
 
 @dataclasses.dataclass(frozen=True)

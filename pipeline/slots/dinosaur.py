@@ -72,6 +72,7 @@ def grouping(
         iters=cfg.iters,
         straight_through=cfg.straight_through,
         use_mlp=cfg.slot_mlp,
+        norm_hidden=cfg.gru_normed_hidden,
     )
     return initializer, project, attention
 

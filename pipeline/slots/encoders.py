@@ -19,8 +19,9 @@ Every slot token is the slot vector followed by its mask's geometry on the patch
 x and y in [-1, 1], spread x and y, area fraction; `GEOMETRY_DIM` values), so a policy can tell
 where each slot is even when the backbone's features carry little position; `extra.geometry:
 false` gives the bare slot vectors. Options in `extra`: slots (K), stride (8 or 16, Lite0), iters
-(k-means), masks ('decoder' or 'grouping'), geometry. Shape legend: B frames, K slots, D token
-dim, N = h * w patches, G = GEOMETRY_DIM.
+(k-means; for the released models slot attention's, with first_iters for VIDEOSAUR's first
+frame), masks ('decoder' or 'grouping'), geometry. Shape legend: B frames, K slots, D token dim,
+N = h * w patches, G = GEOMETRY_DIM.
 """
 
 from __future__ import annotations
@@ -285,6 +286,24 @@ class LearnedSlots(SlotEncoder):
         )
         return torch.stack([first if self._fresh[s] else self._state[s] for s in streams])
 
+    def _step(
+        self, features: torch.Tensor, init: torch.Tensor, fresh: np.ndarray
+    ) -> dict[str, torch.Tensor]:
+        """One VIDEOSAUR step for (E, N, D) features from (E, K, S) initial slots; streams that
+        start an episode (`fresh`) run the first frame's iterations, the others the later ones."""
+        if fresh.all() or not fresh.any() or self.model.first_iters == self.model.iters:
+            return self.model.step(features, init, self._generator, first=bool(fresh.all()))
+        rows = torch.from_numpy(fresh)
+        parts = {first: self.model.step(features[rows == first], init[rows == first],
+                                        self._generator, first=first)
+                 for first in (True, False)}  # fmt: skip
+        out = {}
+        for key, value in parts[True].items():
+            merged = value.new_empty((len(features), *value.shape[1:]))
+            merged[rows], merged[~rows] = value, parts[False][key]
+            out[key] = merged
+        return out
+
     def _slots(
         self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -292,7 +311,7 @@ class LearnedSlots(SlotEncoder):
             out = self.model.group(features, generator=self._generator.manual_seed(0))
         else:
             index = self._stream_index(streams, len(features))
-            out = self.model.step(features, self._initial(index), self._generator)
+            out = self._step(features, self._initial(index), self._fresh[index])
             if self._state is None:
                 shape = (len(self._fresh), *out["predicted"].shape[1:])
                 self._state = out["predicted"].new_zeros(shape)
@@ -425,7 +444,10 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
             f"{name} needs the released .ckpt (extra.checkpoint); fetch it from the Hugging Face "
             "hub user andriizadaianchuk (e.g. dinosaur_dinov2/coco_dinosaur_base14_dinov2.ckpt)"
         )
-    model, vit_state = load_released(path, video, n_slots, int(options.extra.get("iters", 3)))
+    # official iterations: VIDEOSAUR 3 on an episode's first frame then 2, DINOSAUR 3
+    iters = int(options.extra.get("iters", 2 if video else 3))
+    first_iters = int(options.extra.get("first_iters", 3 if video else 0))
+    model, vit_state = load_released(path, video, n_slots, iters, first_iters)
     side = math.isqrt(model.n_patches)
     if side * side != model.n_patches:
         raise InputError(f"{path} decodes {model.n_patches} patches, not a square grid")

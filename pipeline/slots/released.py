@@ -86,9 +86,10 @@ def _linears(state: dict[str, torch.Tensor], prefix: str) -> list[torch.Tensor]:
 
 
 def build_released(
-    state: dict[str, torch.Tensor], video: bool, n_slots: int, iters: int = 3
+    state: dict[str, torch.Tensor], video: bool, n_slots: int, iters: int = 3, first_iters: int = 0
 ) -> Dinosaur | Videosaur:
-    """Our model with the shapes of a mapped released state (see `map_state`), weights loaded."""
+    """Our model with the shapes of a mapped released state (see `map_state`), weights loaded;
+    `first_iters` (VIDEOSAUR): iterations on an episode's first frame (0: `iters`)."""
     init = "random" if "initializer.mean" in state else "learned"
     slot_dim = state["initializer.mean" if init == "random" else "initializer.slots"].shape[-1]
     proj = _linears(state, "project.mlp.")
@@ -103,6 +104,7 @@ def build_released(
         feature_dim=proj[-1].shape[0],
         slot_mlp=bool(slot_mlp),
         predictor_heads=heads,
+        gru_normed_hidden=True,  # the releases come from VIDEOSAUR's code, which does
     )
     widths = dict(
         proj_hidden=proj[0].shape[0], mlp_hidden=slot_mlp[0].shape[0] if slot_mlp else None
@@ -127,13 +129,14 @@ def build_released(
             allocator_layers=len(alloc),
             predictor_layers=len(blocks),
             predictor_hidden=state["predictor.blocks.0.linear1.weight"].shape[0],
+            mixer_norms="decoder.norm_q.weight" in state,
+            first_iters=first_iters,
             **arch,
         )
         layout = Layout(
             logit_scale=(slot_dim // heads) ** 0.5,
             renderer_dims=tuple(w.shape[0] for w in _linears(state, "decoder.renderer.")),
             out_dim=state["decoder.output_transform.weight"].shape[0],
-            mixer_norms="decoder.norm_q.weight" in state,
             **widths,
         )
         model = Videosaur(cfg, feat_dim, state["decoder.pos_emb"].shape[1], layout)
@@ -148,8 +151,8 @@ def build_released(
 
 
 def load_released(
-    path: str | Path, video: bool, n_slots: int, iters: int = 3
+    path: str | Path, video: bool, n_slots: int, iters: int = 3, first_iters: int = 0
 ) -> tuple[Dinosaur | Videosaur, dict[str, Any]]:
     """A released `.ckpt` -> (our model, the backbone's timm state dict, possibly empty)."""
     ours, backbone = map_state(read_lightning_state(path), video)
-    return build_released(ours, video, n_slots, iters), backbone
+    return build_released(ours, video, n_slots, iters, first_iters), backbone

@@ -92,6 +92,8 @@ class SlotAttention(nn.Module):
         eps: added to the attention before renormalising over inputs.
         straight_through: BO-QSA's gradient path from the last iteration to the initial slots.
         use_mlp: the residual MLP after the GRU (VIDEOSAUR's video models leave it out).
+        norm_hidden: the GRU's hidden state is the LayerNormed slots, as in VIDEOSAUR's code
+            (also its DINOSAUR); False feeds the raw slots, as OCL's DINOSAUR does.
     """
 
     def __init__(
@@ -104,6 +106,7 @@ class SlotAttention(nn.Module):
         eps: float = 1e-8,
         straight_through: bool = False,
         use_mlp: bool = True,
+        norm_hidden: bool = False,
     ) -> None:
         super().__init__()
         if iters < 1:
@@ -121,20 +124,23 @@ class SlotAttention(nn.Module):
         self.norm_features = nn.LayerNorm(inp_dim)
         self.norm_slots = nn.LayerNorm(slot_dim)
         self.iters, self.eps, self.straight_through = iters, eps, straight_through
+        self.norm_hidden = norm_hidden
         self.scale = kvq_dim**-0.5
 
     def step(
         self, slots: torch.Tensor, keys: torch.Tensor, values: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """One iteration: (B, K, S), (B, N, C) x2 -> new slots (B, K, S), attention (B, K, N)."""
-        queries = self.to_q(self.norm_slots(slots))
+        normed = self.norm_slots(slots)
+        queries = self.to_q(normed)
         logits = torch.einsum("bkc,bnc->bkn", queries, keys) * self.scale
         attn = logits.softmax(dim=1)  # competition: each input distributes itself over slots
         weights = attn + self.eps
         weights = weights / weights.sum(dim=-1, keepdim=True)  # weighted mean over inputs
         updates = torch.einsum("bkn,bnc->bkc", weights, values)
         b, k, s = slots.shape
-        slots = self.gru(updates.reshape(b * k, -1), slots.reshape(b * k, s)).reshape(b, k, s)
+        hidden = normed if self.norm_hidden else slots
+        slots = self.gru(updates.reshape(b * k, -1), hidden.reshape(b * k, s)).reshape(b, k, s)
         return self.mlp(slots), attn
 
     def forward(

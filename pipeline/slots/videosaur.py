@@ -180,6 +180,8 @@ class Videosaur(SlotModel):
         super().__init__(cfg, feat_dim, n_patches)
         layout = layout or Layout()
         self.sim_temperature, self.featrec_weight = cfg.sim_temperature, cfg.featrec_weight
+        self.sim_weight = cfg.sim_weight
+        self.iters, self.first_iters = cfg.iters, cfg.first_iters or cfg.iters
         self.initializer, self.project, self.corrector = grouping(cfg, feat_dim, layout)
         s, scale = cfg.slot_dim, layout.logit_scale
         self.predictor = Transformer(
@@ -193,7 +195,7 @@ class Videosaur(SlotModel):
         elif cfg.decoder in ("auto", "slotmixer"):
             self.decoder = SlotMixerDecoder(
                 s, out_dim, s, n_patches, cfg.allocator_layers, cfg.predictor_heads,
-                cfg.decoder_hidden, scale, layout.renderer_dims, layout.mixer_norms,
+                cfg.decoder_hidden, scale, layout.renderer_dims, cfg.mixer_norms,
             )  # fmt: skip
         else:
             raise InputError(f"unknown VIDEOSAUR decoder {cfg.decoder!r}; known: mlp, slotmixer")
@@ -203,11 +205,16 @@ class Videosaur(SlotModel):
         features: torch.Tensor,
         state: torch.Tensor | None,
         generator: torch.Generator | None = None,
+        first: bool | None = None,
     ) -> dict[str, torch.Tensor]:
         """One frame: (B, N, D) raw features, predicted slots of t-1 (B, K, S) or None ->
-        {"slots", "masks" (B, K, N), "predicted" (the next frame's initial slots)}."""
+        {"slots", "masks" (B, K, N), "predicted" (the next frame's initial slots)}. `first`
+        (default: `state is None`) runs the first frame's iterations, from initial slots given
+        as `state` or drawn here."""
+        first = state is None if first is None else first
         init = self.initializer(len(features), generator) if state is None else state
-        out = self.corrector(init, self.project(self.normalize(features)))
+        iters = self.first_iters if first else self.iters
+        out = self.corrector(init, self.project(self.normalize(features)), iters)
         return {**out, "predicted": self.predictor_norm(self.predictor(out["slots"]))}
 
     def forward(
@@ -238,7 +245,7 @@ class Videosaur(SlotModel):
         }
 
     def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
-        """(B, T, N, D) clips -> temporal similarity CE + featrec_weight * feature MSE
+        """(B, T, N, D) clips -> sim_weight * temporal similarity CE + featrec_weight * feature MSE
         (T = 1, single frames: the MSE term alone)."""
         out = self(batch)
         target = similarity_target(out["target"], self.sim_temperature)
@@ -248,7 +255,7 @@ class Videosaur(SlotModel):
             else batch.new_zeros(())  # single frames (the image phase): no next frame to match
         )
         mse = (out["reconstruction"] - out["target"]).pow(2).mean()
-        loss = timesim + self.featrec_weight * mse
+        loss = self.sim_weight * timesim + self.featrec_weight * mse
         peak = float(out["decoder_masks"].detach().max(dim=2).values.mean())
         return loss, {
             "loss": loss.item(),

@@ -188,6 +188,23 @@ def test_without_the_slot_mlp_slot_attention_has_no_mlp_weights():
     assert out.shape == (B, K, S) and out.abs().max() <= max(1.0, slots.abs().max().item())
 
 
+@pytest.mark.parametrize("norm_hidden", [False, True])
+def test_the_gru_hidden_state_is_the_raw_or_the_normed_slots(norm_hidden):
+    torch.manual_seed(0)
+    attn = SlotAttention(D, S, use_mlp=False, norm_hidden=norm_hidden)
+    slots, feats = torch.randn(B, K, S) * 3 + 1, torch.randn(B, N, D)
+    with torch.no_grad():
+        got, _ = attn.step(slots, attn.to_k(attn.norm_features(feats)),
+                           attn.to_v(attn.norm_features(feats)))  # fmt: skip
+        keys, values = attn.to_k(attn.norm_features(feats)), attn.to_v(attn.norm_features(feats))
+        weights = (torch.einsum("bkc,bnc->bkn", attn.to_q(attn.norm_slots(slots)), keys)
+                   * attn.scale).softmax(1) + attn.eps  # fmt: skip
+        updates = torch.einsum("bkn,bnc->bkc", weights / weights.sum(-1, keepdim=True), values)
+        hidden = attn.norm_slots(slots) if norm_hidden else slots
+        want = attn.gru(updates.reshape(B * K, -1), hidden.reshape(B * K, S)).reshape(B, K, S)
+    torch.testing.assert_close(got, want)
+
+
 def test_videosaur_on_single_frames_is_feature_reconstruction_alone():
     torch.manual_seed(0)
     net = Videosaur(
@@ -198,6 +215,42 @@ def test_videosaur_on_single_frames_is_feature_reconstruction_alone():
     assert loss.item() == pytest.approx(2.0 * logs["mse"], rel=1e-6)
     loss.backward()
     assert net.corrector.to_q.weight.grad.abs().sum() > 0
+
+
+def test_videosaur_runs_first_iters_on_the_first_frame_and_iters_after():
+    torch.manual_seed(0)
+    net: Videosaur = build_model(small("videosaur", iters=2, first_iters=3), D, N).eval()
+    frames, init = torch.randn(2, 2, N, D), net.initializer(2)
+    with torch.no_grad():
+        first = net.step(frames[:, 0], init, first=True)
+        later = net.step(frames[:, 1], first["predicted"])
+        fed = [net.project(net.normalize(frames[:, t])) for t in range(2)]
+        want_first = net.corrector(init, fed[0], 3)["slots"]
+        want_later = net.corrector(first["predicted"], fed[1], 2)["slots"]
+    torch.testing.assert_close(first["slots"], want_first, atol=0, rtol=0)
+    torch.testing.assert_close(later["slots"], want_later, atol=0, rtol=0)
+    assert not torch.allclose(want_first, net.corrector(init, fed[0], 2)["slots"])
+
+
+def test_videosaur_loss_weighs_both_terms():
+    torch.manual_seed(0)
+    net = build_model(small("videosaur", sim_weight=0.1, featrec_weight=1.0), D, N)
+    loss, logs = net.loss(torch.randn(2, 3, N, D))
+    assert loss.item() == pytest.approx(0.1 * logs["timesim"] + logs["mse"], rel=1e-5)
+
+
+def test_mixer_norms_normalise_memory_queries_and_keys_only():
+    torch.manual_seed(0)
+    plain = build_model(small("videosaur"), D, N)
+    normed = build_model(small("videosaur", mixer_norms=True), D, N)
+    extra = set(normed.state_dict()) - set(plain.state_dict())
+    assert extra == {f"decoder.norm_{n}.{p}" for n in ("memory", "q", "k") for p in ("weight", "bias")}
+    normed.load_state_dict({**plain.state_dict(), **{k: normed.state_dict()[k] for k in extra}})
+    slots = torch.randn(2, K, S)
+    with torch.no_grad():
+        out_plain, out_normed = plain.decoder(slots), normed.decoder(slots)
+    assert not torch.allclose(out_plain["masks"], out_normed["masks"])
+    torch.testing.assert_close(out_normed["masks"].sum(1), torch.ones(2, N))
 
 
 def test_similarity_target_rows_are_distributions():
@@ -226,6 +279,10 @@ def test_straight_through_reaches_learned_queries(features):
         ({"model": "videosaur", "image_steps": -1}, "image_steps"),
         ({"model": "videosaur", "clip_lr": 1e-4}, "only with image_steps"),
         ({"model": "dinosaur", "predictor_norm": True}, "has none"),
+        ({"model": "dinosaur", "first_iters": 3}, "has neither"),
+        ({"model": "dinosaur", "mixer_norms": True}, "has neither"),
+        ({"model": "videosaur", "first_iters": -1}, "first_iters"),
+        ({"model": "videosaur", "sim_weight": -0.1}, "sim_weight"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):

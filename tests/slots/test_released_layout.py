@@ -120,6 +120,8 @@ def test_a_release_loads_at_its_own_size_and_gives_masks(release, frame, tmp_pat
     encoder = build_encoder(name, EncoderOptions(extra={"checkpoint": str(path), "slots": slots}))
     vit = encoder.backbone.network.vit
     assert isinstance(vit.norm, torch.nn.Identity)  # the last block's output, as released
+    grouper = encoder.model.corrector if name.startswith("videosaur") else encoder.model.grouper
+    assert grouper.norm_hidden  # VIDEOSAUR's slot attention: the GRU gets the normed slots
     assert encoder.backbone.preprocess.crop == size and encoder.mask_shape == (slots, grid, grid)
     prefix = "encoder.module.backbone.model." if name.startswith("videosaur") else "encoder.backbone.model."
     released = state[f"{prefix}blocks.11.attn.qkv.weight"]

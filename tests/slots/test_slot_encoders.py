@@ -94,10 +94,17 @@ def test_videosaur_is_stateful_across_calls():
         enc.encode(FRAMES)
 
 
-def test_videosaur_streams_restart_on_their_own():
+@pytest.mark.parametrize("first_iters", [0, 3])
+def test_videosaur_streams_restart_on_their_own(first_iters):
     """A stream that starts a new episode gets what a single-stream run gives (the encode
-    stage's first frame); the other stream goes on as if alone."""
-    enc = ENCODERS.get("videosaur")(EncoderOptions(random_init=True, image_size=64))
+    stage's first frame); the other stream goes on as if alone, also where the first frame runs
+    more slot-attention iterations than the others."""
+    from pipeline.slots.config import PretrainConfig
+    from pipeline.slots.encoders import _untrained
+
+    cfg = PretrainConfig(model="videosaur", image_size=64, iters=2, first_iters=first_iters)
+    options = EncoderOptions(random_init=True, image_size=64)
+    enc = _untrained("videosaur", cfg, True, options, {})
     enc.reset(1)
     fresh_1 = enc.encode(FRAMES[1:])[0]  # frame 1 as an episode's first frame
     enc.reset(1)
