@@ -88,6 +88,7 @@ pretrain:
     sim_temperature: 0.15
     mixer_norms: true
     gru_normed_hidden: true
+    renderer_hidden: 1024    # official renderer width; the allocator keeps the paper's 512
     decoder_hidden: 512
     decoder_layers: 3
     predictor_layers: 1

@@ -189,13 +189,14 @@ class Videosaur(SlotModel):
         )
         self.predictor_norm = nn.LayerNorm(s) if cfg.predictor_norm else nn.Identity()
         out_dim = layout.out_dim or feat_dim + n_patches
+        renderer = (cfg.renderer_hidden,) * 3 if cfg.renderer_hidden else None
         if cfg.decoder == "mlp":
             hidden = (cfg.decoder_hidden,) * cfg.decoder_layers
             self.decoder = MLPDecoder(s, out_dim, hidden, n_patches)
         elif cfg.decoder in ("auto", "slotmixer"):
             self.decoder = SlotMixerDecoder(
                 s, out_dim, s, n_patches, cfg.allocator_layers, cfg.predictor_heads,
-                cfg.decoder_hidden, scale, layout.renderer_dims, cfg.mixer_norms,
+                cfg.decoder_hidden, scale, layout.renderer_dims or renderer, cfg.mixer_norms,
             )  # fmt: skip
         else:
             raise InputError(f"unknown VIDEOSAUR decoder {cfg.decoder!r}; known: mlp, slotmixer")

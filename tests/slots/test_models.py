@@ -239,6 +239,13 @@ def test_videosaur_loss_weighs_both_terms():
     assert loss.item() == pytest.approx(0.1 * logs["timesim"] + logs["mse"], rel=1e-5)
 
 
+def test_renderer_width_is_its_own_and_the_allocator_keeps_decoder_hidden():
+    net = build_model(small("videosaur", renderer_hidden=48), D, N)
+    widths = [m.out_features for m in net.decoder.renderer.modules() if isinstance(m, torch.nn.Linear)]
+    assert widths == [48, 48, 48] and net.decoder.output_transform.in_features == 48
+    assert net.decoder.allocator.blocks[0].linear1.out_features == 32  # decoder_hidden
+
+
 def test_mixer_norms_normalise_memory_queries_and_keys_only():
     torch.manual_seed(0)
     plain = build_model(small("videosaur"), D, N)
@@ -283,6 +290,7 @@ def test_straight_through_reaches_learned_queries(features):
         ({"model": "dinosaur", "mixer_norms": True}, "has neither"),
         ({"model": "videosaur", "first_iters": -1}, "first_iters"),
         ({"model": "videosaur", "sim_weight": -0.1}, "sim_weight"),
+        ({"model": "dinosaur", "renderer_hidden": 64}, "has neither"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):
