@@ -50,6 +50,7 @@ pretrain:
   dinosaur_star:
     model: dinosaur
     backbone: dinov2_vitb14
+    backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     feature_stride: 14
     image_size: 224
     n_slots: 10
@@ -72,6 +73,7 @@ pretrain:
   videosaur_star:
     model: videosaur
     backbone: dinov2_vitb14
+    backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     feature_stride: 14
     image_size: 224
     n_slots: 10

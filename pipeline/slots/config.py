@@ -188,6 +188,9 @@ class PretrainConfig(SlotArch):
     """Lite0: 16 (112-d map) or 8 (40-d map); DINOv2: 14 (its patch size)."""
     image_size: int = 224
     """Square network input after resize and centre crop (paper: 224)."""
+    backbone_final_norm: bool = True
+    """DINOv2: read the tokens after the ViT's final norm; false reads the last block's output,
+    as DINOSAUR and VIDEOSAUR do (official: false). Lite0 has no such norm."""
     sources: tuple[SourceConfig, ...] = ()
     """Training mixture; empty means the demo store given on the command line (--demos)."""
     holdout_fraction: float = 0.2
@@ -291,6 +294,8 @@ class PretrainConfig(SlotArch):
                 f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
                 f"and {self.crop_min_scale}"
             )
+        if not self.backbone_final_norm and self.backbone != "dinov2_vitb14":
+            raise InputError(f"backbone_final_norm: false is DINOv2's; {self.backbone} has no final norm")
         if self.threads < 0:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:

@@ -129,6 +129,7 @@ class FeatureBackbone:
     grid: tuple[int, int]
     dim: int
     weights_sha256: str
+    final_norm: bool = True  # DINOv2: tokens after the final norm; else the last block's output
 
     @torch.inference_mode()
     def __call__(self, frames: np.ndarray) -> torch.Tensor:
@@ -143,13 +144,20 @@ class FeatureBackbone:
             "dim": self.dim,
             "weights_sha256": self.weights_sha256,
             "preprocess": self.preprocess.describe(),
+            **({} if self.final_norm else {"final_norm": False}),
         }
 
 
 def build_backbone(
-    name: str, stride: int, image_size: int, weights: str | None = None, random_init: bool = False
+    name: str,
+    stride: int,
+    image_size: int,
+    weights: str | None = None,
+    random_init: bool = False,
+    final_norm: bool = True,
 ) -> FeatureBackbone:
-    """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 patches (768-d)."""
+    """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 patches (768-d),
+    after its final norm or (`final_norm=False`) from its last block, as DINOSAUR reads it."""
     from pipeline.encoders.base import EncoderOptions
     from pipeline.encoders.torch_encoder import freeze
 
@@ -164,6 +172,8 @@ def build_backbone(
         stages = {16: 5, 8: 3}
         if stride not in stages:
             raise InputError(f"Lite0 feature stride must be 8 or 16, got {stride}")
+        if not final_norm:
+            raise InputError("Lite0 has no final norm to leave out (final_norm is DINOv2's)")
         model, sha = lite0_backbone(options)
         network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
@@ -173,12 +183,15 @@ def build_backbone(
         if stride != 14:
             raise InputError(f"DINOv2 runs at stride 14, got {stride}")
         vit, sha = dinov2_vitb14(options, image_size)
+        if not final_norm:
+            vit.norm = nn.Identity()
         network, dim = Tokens(vit, cls=False), 768
         preprocess = Preprocess(resize=image_size, crop=image_size, interpolation="bicubic")
     else:
         raise InputError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
     side = math.ceil(preprocess.crop / stride)
-    return FeatureBackbone(name, stride, freeze(network), preprocess, (side, side), dim, sha)
+    grid = (side, side)
+    return FeatureBackbone(name, stride, freeze(network), preprocess, grid, dim, sha, final_norm)
 
 
 def seg_to_input(seg: np.ndarray, preprocess: Preprocess) -> torch.Tensor:

@@ -388,7 +388,8 @@ def _untrained(
     name: str, cfg: PretrainConfig, video: bool, options: EncoderOptions, describe: dict[str, Any]
 ) -> LearnedSlots:
     """The model of `cfg` with random weights over its backbone, randomly initialised (tests)."""
-    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True)
+    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True,
+                              final_norm=cfg.backbone_final_norm)  # fmt: skip
     model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
     return _learned(name, backbone, model, "random-init", video, options, describe)
 
@@ -411,6 +412,7 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         want["stride"],
         want["preprocess"]["crop"],
         options.extra.get("backbone_weights"),
+        final_norm=want.get("final_norm", True),
     )
     if backbone.weights_sha256 != want["weights_sha256"]:
         raise InputError(
@@ -452,8 +454,8 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
     if side * side != model.n_patches:
         raise InputError(f"{path} decodes {model.n_patches} patches, not a square grid")
     # the image size the model was trained at: its decoder's grid times the patch size
-    backbone = build_backbone("dinov2_vitb14", 14, 14 * side,
-                              options.extra.get("backbone_weights"), random_init=bool(vit_state))  # fmt: skip
+    backbone = build_backbone("dinov2_vitb14", 14, 14 * side, options.extra.get("backbone_weights"),
+                              random_init=bool(vit_state), final_norm=False)  # fmt: skip
     if vit_state:
         try:
             load_block_weights(backbone.network.vit, vit_state)

@@ -301,7 +301,8 @@ def pretrain(
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     sources, weights = open_sources(cfg, demos)
-    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
+    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size,
+                              final_norm=cfg.backbone_final_norm)  # fmt: skip
     crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
     folder = cache_dir or out.parent / ".feature-cache"
     if not dist.main:

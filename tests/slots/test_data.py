@@ -165,3 +165,23 @@ def test_a_cache_is_reused_only_when_its_metadata_names_the_same_inputs(
     meta_path.write_text(json.dumps({**meta, "backbone": {**meta["backbone"], "grid": [1, 1]}}))
     rebuilt = FeatureCache.build([source], backbone, tmp_path, progress=False)
     assert npy.stat().st_mtime_ns != built and rebuilt.meta["backbone"] == meta["backbone"]
+
+
+def test_dinov2_backbone_reads_the_last_block_without_the_final_norm():
+    """final_norm=False gives the last block's output; True the same tokens through the norm,
+    and only False is named in the description (caches and checkpoints record it)."""
+    import torch
+
+    from pipeline.slots.data import build_backbone
+
+    frames = np.random.default_rng(0).integers(0, 255, (2, 64, 64, 3), dtype=np.uint8)
+    torch.manual_seed(0)
+    plain = build_backbone("dinov2_vitb14", 14, 56, random_init=True, final_norm=False)
+    torch.manual_seed(0)
+    normed = build_backbone("dinov2_vitb14", 14, 56, random_init=True)
+    block = plain(frames)
+    with torch.no_grad():
+        torch.testing.assert_close(normed(frames), normed.network.vit.norm(block))
+    assert plain.describe()["final_norm"] is False and "final_norm" not in normed.describe()
+    with pytest.raises(ValueError, match="final norm"):
+        build_backbone("efficientnet_lite0", 16, 64, random_init=True, final_norm=False)

@@ -291,6 +291,7 @@ def test_straight_through_reaches_learned_queries(features):
         ({"model": "videosaur", "first_iters": -1}, "first_iters"),
         ({"model": "videosaur", "sim_weight": -0.1}, "sim_weight"),
         ({"model": "dinosaur", "renderer_hidden": 64}, "has neither"),
+        ({"backbone_final_norm": False}, "DINOv2's"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):
