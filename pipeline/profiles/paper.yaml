@@ -51,6 +51,7 @@ pretrain:
     model: dinosaur
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
+    target_norm: none            # and group and reconstruct its raw features
     feature_stride: 14
     image_size: 224
     n_slots: 10
@@ -74,6 +75,7 @@ pretrain:
     model: videosaur
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
+    target_norm: none            # and group and reconstruct its raw features
     feature_stride: 14
     image_size: 224
     n_slots: 10
