@@ -90,6 +90,7 @@ pretrain:
     sim_weight: 0.1
     featrec_weight: 1.0
     sim_temperature: 0.15
+    sim_threshold: 0.0
     mixer_norms: true
     gru_normed_hidden: true
     renderer_hidden: 1024    # official renderer width; the allocator keeps the paper's 512

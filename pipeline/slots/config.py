@@ -100,6 +100,8 @@ class SlotArch:
     """Weight of VIDEOSAUR's feature reconstruction loss (official: 1.0)."""
     sim_weight: float = 1.0
     """Weight of VIDEOSAUR's temporal similarity loss (official: 0.1)."""
+    sim_threshold: float = -1.0
+    """Similarities below it are left out of the target (official: 0.0); -1 leaves none out."""
     renderer_hidden: int = 0
     """SlotMixer renderer MLP width (3 layers; official YT-VIS: 1024); 0 uses `decoder_hidden`,
     which also sets the allocator's feed-forward width."""
@@ -128,11 +130,14 @@ class SlotArch:
             )
         if self.first_iters < 0:
             raise InputError(f"first_iters must be >= 0 (0: iters on every frame), got {self.first_iters}")
+        if not -1.0 <= self.sim_threshold <= 1.0:
+            raise InputError(f"sim_threshold is a cosine similarity in [-1, 1], got {self.sim_threshold}")
         if self.renderer_hidden < 0:
             raise InputError(f"renderer_hidden must be >= 0 (0: decoder_hidden), got {self.renderer_hidden}")
         video_only = {"first_iters": self.first_iters != 0, "mixer_norms": self.mixer_norms,
                       "sim_weight": self.sim_weight != 1.0,
-                      "renderer_hidden": self.renderer_hidden != 0}  # fmt: skip
+                      "renderer_hidden": self.renderer_hidden != 0,
+                      "sim_threshold": self.sim_threshold != -1.0}  # fmt: skip
         if self.model != "videosaur" and any(video_only.values()):
             named = [k for k, v in video_only.items() if v]
             raise InputError(f"{named} set VIDEOSAUR's frame-to-frame grouping and decoder; "

@@ -151,11 +151,17 @@ class SlotMixerDecoder(nn.Module):
         return {"reconstruction": recon, "masks": attn.transpose(1, 2)}
 
 
-def similarity_target(features: torch.Tensor, temperature: float) -> torch.Tensor:
-    """(B, T, N, D) -> (B, T-1, N, N): softmax over j of cos(x_t[i], x_{t+1}[j]) / temperature."""
+def similarity_target(
+    features: torch.Tensor, temperature: float, threshold: float = -1.0
+) -> torch.Tensor:
+    """(B, T, N, D) -> (B, T-1, N, N): softmax over j of cos(x_t[i], x_{t+1}[j]) / temperature,
+    where similarities below `threshold` are left out (-inf) and a row with none left is uniform,
+    as VIDEOSAUR's target transform does; the default -1 leaves nothing out."""
     x = F.normalize(features, dim=-1)
     dots = torch.einsum("btnd,btmd->btnm", x[:, :-1], x[:, 1:])
-    return (dots / temperature).softmax(dim=-1)
+    logits = dots.masked_fill(dots < threshold, float("-inf")) / temperature
+    empty = torch.isinf(logits).all(dim=-1, keepdim=True)
+    return logits.masked_fill(empty, 0.0).softmax(dim=-1)
 
 
 def temporal_similarity_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -180,7 +186,7 @@ class Videosaur(SlotModel):
         super().__init__(cfg, feat_dim, n_patches)
         layout = layout or Layout()
         self.sim_temperature, self.featrec_weight = cfg.sim_temperature, cfg.featrec_weight
-        self.sim_weight = cfg.sim_weight
+        self.sim_weight, self.sim_threshold = cfg.sim_weight, cfg.sim_threshold
         self.iters, self.first_iters = cfg.iters, cfg.first_iters or cfg.iters
         self.initializer, self.project, self.corrector = grouping(cfg, feat_dim, layout)
         s, scale = cfg.slot_dim, layout.logit_scale
@@ -249,7 +255,7 @@ class Videosaur(SlotModel):
         """(B, T, N, D) clips -> sim_weight * temporal similarity CE + featrec_weight * feature MSE
         (T = 1, single frames: the MSE term alone)."""
         out = self(batch)
-        target = similarity_target(out["target"], self.sim_temperature)
+        target = similarity_target(out["target"], self.sim_temperature, self.sim_threshold)
         timesim = (
             temporal_similarity_loss(out["affinity_logits"][:, :-1], target)
             if batch.shape[1] > 1

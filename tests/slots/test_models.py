@@ -260,6 +260,18 @@ def test_mixer_norms_normalise_memory_queries_and_keys_only():
     torch.testing.assert_close(out_normed["masks"].sum(1), torch.ones(2, N))
 
 
+def test_similarity_threshold_leaves_out_low_similarities_and_empty_rows_are_uniform():
+    x = torch.zeros(1, 2, 3, 3)
+    x[0, 1] = torch.eye(3)  # frame 1: the three axes
+    x[0, 0] = torch.tensor([[1.0, -1.0, -1.0], [0.0, 1.0, 0.0], [-1.0, -1.0, -1.0]])
+    target = similarity_target(x, 0.5, threshold=0.0)[0, 0]  # rows: frame-0 patches
+    torch.testing.assert_close(target[0], torch.tensor([1.0, 0.0, 0.0]))  # below 0: left out
+    assert (target[1] > 0).all()  # similarity 0 is kept
+    torch.testing.assert_close(target[2], torch.full((3,), 1 / 3))  # none kept: uniform
+    plain = similarity_target(x, 0.5)[0, 0]
+    assert (plain > 0).all()  # the default leaves nothing out
+
+
 def test_similarity_target_rows_are_distributions():
     target = similarity_target(torch.randn(2, 3, N, D), 0.1)
     assert target.shape == (2, 2, N, N)
@@ -292,6 +304,8 @@ def test_straight_through_reaches_learned_queries(features):
         ({"model": "videosaur", "sim_weight": -0.1}, "sim_weight"),
         ({"model": "dinosaur", "renderer_hidden": 64}, "has neither"),
         ({"backbone_final_norm": False}, "DINOv2's"),
+        ({"model": "videosaur", "sim_threshold": 1.5}, "in \\[-1, 1\\]"),
+        ({"model": "dinosaur", "sim_threshold": 0.0}, "has neither"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):
