@@ -1,0 +1,371 @@
+"""Scripted experts for LIBERO-90 on privileged sim state, chosen by the task's BDDL goal.
+
+LIBERO ships no experts. These read object, fixture and joint poses from the simulator and drive
+the end effector through waypoints with OSC_POSE actions: a proportional step towards each
+waypoint, the start orientation held (or turned about the vertical to grasp across the narrow
+side). Goal families:
+  Close <cabinet>_<level>_region   push the drawer in by its handle
+  Turnon / Turnoff <stove>         push the knob's lever round its axis
+  On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
+Only tasks listed in `EXPERT_TASKS` were measured at >= 90% success on the bundled init states
+(`tests/bench/bench_libero_experts.py`); the render stage refuses the others.
+Shape legend: 3 = world xyz; A = 7 (dx dy dz, axis-angle, gripper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from pipeline.errors import InputError
+
+POS_GAIN = 15.0  # action per metre of error (OSC_POSE moves at most 5 cm a step at 1.0)
+ROT_GAIN = 2.0  # action per radian of error (at most 0.5 rad a step at 1.0)
+OPEN, CLOSED = -1.0, 1.0
+CLEARANCE = 0.08  # height above an object's top to travel at
+
+# Measured at >= 90% success over the 50 demo init states (see the module docstring).
+EXPERT_TASKS: tuple[str, ...] = ()
+
+
+@dataclass
+class Phase:
+    """One leg of a plan: go to `target()` with the gripper at `grip`, until within `tol` metres
+    (and at least `hold` steps), or for at most `limit` steps."""
+
+    name: str
+    target: Callable[[], np.ndarray]  # (3,) world position of the grip site
+    grip: float
+    tol: float = 0.01
+    hold: int = 0
+    limit: int = 80
+    finished: Callable[[], bool] | None = None  # ends the phase early when true
+    turn: float = 0.0  # radians about the vertical added to the plan's yaw
+
+
+def _axis_angle(rot: np.ndarray) -> np.ndarray:
+    """(3,) axis times angle of a rotation matrix."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rot.reshape(-1))
+    vel = np.zeros(3)
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
+
+
+def _turn_to(finger: np.ndarray, direction: np.ndarray) -> float:
+    """The yaw (radians, within +-pi/2) that turns the finger axis onto `direction` (either way)."""
+    angle = np.arctan2(direction[1], direction[0]) - np.arctan2(finger[1], finger[0])
+    return float((angle + np.pi / 2) % np.pi - np.pi / 2)
+
+
+def _about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by `angle` radians about the unit `axis`."""
+    quat = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(quat, np.asarray(axis, dtype=np.float64), angle)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    return rot.reshape(3, 3)
+
+
+def _yaw(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class Scene:
+    """Privileged reads of one LIBERO env's simulator."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.raw = env.raw
+        self.model, self.data = env.model, env.data
+        self.eef_site = self.raw.robots[0].eef_site_id
+
+    def eef(self) -> np.ndarray:
+        return self.data.site_xpos[self.eef_site].copy()
+
+    def eef_rot(self) -> np.ndarray:
+        return self.data.site_xmat[self.eef_site].reshape(3, 3).copy()
+
+    def finger_axis(self) -> np.ndarray:
+        """(3,) unit vector from the right finger to the left one, in the table plane."""
+        left = self.data.body("gripper0_leftfinger").xpos
+        right = self.data.body("gripper0_rightfinger").xpos
+        axis = np.asarray(left - right, dtype=np.float64)
+        axis[2] = 0.0
+        return axis / max(float(np.linalg.norm(axis)), 1e-9)
+
+    def bodies_of(self, name: str) -> np.ndarray:
+        """Ids of the bodies under the object's or fixture's root body `<name>_main`."""
+        root = self.model.body(f"{name}_main").id
+        ids = [root]
+        for body in range(root + 1, self.model.nbody):
+            if self.model.body_parentid[body] in ids:
+                ids.append(body)
+        return np.array(ids)
+
+    def collision_geoms(self, bodies: np.ndarray) -> np.ndarray:
+        m = self.model
+        solid = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
+        return np.flatnonzero(np.isin(m.geom_bodyid, bodies) & solid)
+
+    def box(self, geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame (lo, hi) corners of the geoms' bounding boxes."""
+        m, d = self.model, self.data
+        rot = d.geom_xmat[geoms].reshape(-1, 3, 3)
+        centre = d.geom_xpos[geoms] + np.einsum("gij,gj->gi", rot, m.geom_aabb[geoms, :3])
+        half = np.einsum("gij,gj->gi", np.abs(rot), m.geom_aabb[geoms, 3:])
+        return (centre - half).min(axis=0), (centre + half).max(axis=0)
+
+    def object_box(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        return self.box(self.collision_geoms(self.bodies_of(name)))
+
+    def position(self, name: str) -> np.ndarray:
+        return self.data.body(f"{name}_main").xpos.copy()
+
+    def site(self, name: str) -> np.ndarray:
+        return self.data.site(name).xpos.copy()
+
+    def joint_qpos(self, name: str) -> float:
+        return float(self.data.qpos[self.model.joint(name).qposadr[0]])
+
+
+class WaypointExpert:
+    """Follows a plan of `Phase`s; the plan is made at the first action of each episode."""
+
+    def __init__(self, env: Any, planner: Callable[[Scene], list[Phase]]) -> None:
+        self.env = env
+        self.planner = planner
+        self.reset()
+
+    def reset(self) -> None:
+        self.plan: list[Phase] | None = None
+        self.index = 0
+        self.steps = 0
+        self.yaw = 0.0
+
+    def act(self, env: Any) -> np.ndarray:
+        """The next 7-D action."""
+        scene = Scene(env)
+        if self.plan is None:
+            self.start_rot = scene.eef_rot()
+            self.plan = self.planner(scene)
+            self.yaw = getattr(self.planner, "yaw", lambda s: 0.0)(scene)
+            self.tilt = getattr(self.planner, "tilt", lambda s: np.eye(3))(scene)
+        phase = self.plan[min(self.index, len(self.plan) - 1)]
+        error = phase.target() - scene.eef()
+        self.steps += 1
+        done = np.linalg.norm(error) < phase.tol and self.steps > phase.hold
+        done = done or (phase.finished is not None and phase.finished())
+        if (done or self.steps >= phase.limit) and self.index < len(self.plan) - 1:
+            self.index, self.steps = self.index + 1, 0
+        target_rot = self.tilt @ _yaw(self.yaw + phase.turn) @ self.start_rot
+        rot_error = _axis_angle(target_rot @ scene.eef_rot().T)
+        action = np.concatenate(
+            [np.clip(POS_GAIN * error, -1, 1), np.clip(ROT_GAIN * rot_error, -1, 1), [phase.grip]]
+        )
+        return action.astype(np.float32)
+
+
+# --- goal families -------------------------------------------------------------------------
+
+
+class PushDrawerClosed:
+    """Close <cabinet>_<level>_region: push the drawer's handle along the closing direction."""
+
+    TILT = 0.5  # radians the fingers lean towards the cabinet
+
+    def __init__(self, region: str) -> None:
+        fixture, level = region.removesuffix("_region").rsplit("_", 1)
+        self.fixture, self.joint = fixture, f"{fixture}_{level}_level"
+
+    def yaw(self, scene: Scene) -> float:
+        """Turn the hand's long side (the finger axis) parallel to the drawer front."""
+        axis = scene.data.xaxis[scene.model.joint(self.joint).id]
+        return _turn_to(scene.finger_axis(), np.array([-axis[1], axis[0], 0.0]))
+
+    def tilt(self, scene: Scene) -> np.ndarray:
+        """Lean the fingertips towards the cabinet, so that the hand above them stays clear of
+        the handles over the drawer."""
+        closing = scene.data.xaxis[scene.model.joint(self.joint).id].copy()
+        closing[2] = 0.0
+        closing /= max(float(np.linalg.norm(closing)), 1e-9)
+        return _about(np.cross(closing, [0.0, 0.0, 1.0]), self.TILT)
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        m = scene.model
+        joint = m.joint(self.joint).id
+        axis = scene.data.xaxis[joint].copy()  # qpos grows along this axis (towards closed)
+        drawer = np.array([m.jnt_bodyid[joint]])
+        lo, hi = scene.box(scene.collision_geoms(drawer))
+        opening = -axis
+        front_offset = max(np.dot(hi - lo, np.abs(opening)) / 2, 0.0)
+        centre = (lo + hi) / 2
+        front = centre + opening * front_offset
+        handle_z = centre[2]
+        travel = abs(scene.joint_qpos(self.joint)) + 0.02
+
+        def above() -> np.ndarray:
+            return np.array([*(front + 0.07 * opening)[:2], max(hi[2] + 0.06, handle_z + 0.1)])
+
+        def before() -> np.ndarray:
+            return np.array([*(front + 0.07 * opening)[:2], handle_z])
+
+        def pushed() -> np.ndarray:
+            return np.array([*(front - travel * opening)[:2], handle_z])
+
+        return [
+            Phase("above", above, CLOSED, tol=0.02),
+            Phase("before", before, CLOSED, tol=0.012),
+            Phase("push", pushed, CLOSED, tol=0.01, limit=120),
+            Phase("back", above, CLOSED, tol=0.02, limit=200),
+        ]
+
+
+class TurnKnob:
+    """Turnon / Turnoff <stove>: grasp the knob's lever over its axis and turn the hand."""
+
+    TURN = 0.8  # radians turned (on needs 0.5 from 0; off runs into the joint's limit)
+
+    def __init__(self, fixture: str, on: bool) -> None:
+        self.fixture, self.on = fixture, on
+        self.across = np.array([0.0, 1.0, 0.0])
+
+    def yaw(self, scene: Scene) -> float:
+        """Turn the finger axis across the lever, so the fingers close on its sides."""
+        return _turn_to(scene.finger_axis(), self.across)
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        m, d = scene.model, scene.data
+        joint = next(j for j in range(m.njnt) if m.joint(j).name.startswith(self.fixture)
+                     and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)  # fmt: skip
+        name = m.joint(joint).name
+        pivot = d.xanchor[joint].copy()
+        geoms = scene.collision_geoms(np.array([m.jnt_bodyid[joint]]))
+        hi = scene.box(geoms)[1]
+        # the lever: the knob geom reaching furthest from the axis, above the dial plate
+        tall = [g for g in geoms if d.geom_xpos[g][2] > pivot[2] + 0.015]
+        tip = max(tall, key=lambda g: np.linalg.norm((d.geom_xpos[g] - pivot)[:2]))
+        arm = (d.geom_xpos[tip] - pivot)[:2]
+        self.across = np.array([-arm[1], arm[0], 0.0]) / max(float(np.linalg.norm(arm)), 1e-9)
+        q0 = scene.joint_qpos(name)
+        turn = self.TURN if self.on else -(q0 + 0.3)
+        grasp = np.array([pivot[0], pivot[1], hi[2] - 0.018])
+        over = np.array([pivot[0], pivot[1], hi[2] + 0.08])
+
+        def turned() -> bool:
+            q = scene.joint_qpos(name)
+            return q > q0 + 0.65 if self.on else q < -0.002
+
+        return [
+            Phase("above", lambda: over, OPEN, tol=0.012),
+            Phase("down", lambda: grasp, OPEN, tol=0.006),
+            Phase("close", lambda: grasp, CLOSED, tol=1.0, hold=10),
+            Phase("turn", lambda: grasp, CLOSED, tol=0.0, limit=40, finished=turned, turn=turn),
+            Phase("open", lambda: grasp, OPEN, tol=1.0, hold=6, turn=turn),
+            Phase("up", lambda: over, OPEN, tol=0.0, limit=200, turn=turn),
+        ]
+
+
+class PickAndPlace:
+    """On A B / In A B_region: grasp A from above, carry it over B, lower it and let go."""
+
+    def __init__(self, obj: str, target: str) -> None:
+        self.obj, self.target = obj, target
+
+    def _destination(self, scene: Scene) -> tuple[np.ndarray, float]:
+        """(xy centre, top height) of where A goes."""
+        if self.target in scene.raw.object_sites_dict:
+            site = scene.site(self.target)
+            parent = scene.raw.object_sites_dict[self.target].parent_name
+            lo, hi = scene.object_box(parent)
+            return site[:2], float(hi[2])
+        lo, hi = scene.object_box(self.target)
+        return scene.position(self.target)[:2], float(hi[2])
+
+    def _grasp_point(self, scene: Scene) -> np.ndarray:
+        lo, hi = scene.object_box(self.obj)
+        centre = scene.position(self.obj)
+        width = hi[:2] - lo[:2]
+        if min(width) > 0.075:  # too wide to span: grasp the rim where the fingers close
+            offset = (min(width) / 2 - 0.012) * self._finger(scene)
+            return np.array([*(centre[:2] + offset[:2]), hi[2] - 0.02])
+        return np.array([centre[0], centre[1], max(hi[2] - 0.035, lo[2] + 0.5 * (hi[2] - lo[2]))])
+
+    def _finger(self, scene: Scene) -> np.ndarray:
+        return _yaw(self.yaw(scene)) @ scene.finger_axis()
+
+    def yaw(self, scene: Scene) -> float:
+        """Turn about the vertical so that the fingers close across A's narrow side."""
+        root = scene.model.body(f"{self.obj}_main").id
+        rot = scene.data.xmat[root].reshape(3, 3)
+        geoms = scene.collision_geoms(scene.bodies_of(self.obj))
+        local = []
+        for axis in (0, 1):
+            direction = rot[:, axis]
+            spans = [np.dot(scene.data.geom_xpos[g], direction) for g in geoms]
+            halves = [np.abs(scene.data.geom_xmat[g].reshape(3, 3).T @ direction)
+                      @ scene.model.geom_aabb[g, 3:] for g in geoms]  # fmt: skip
+            local.append(max(s + h for s, h in zip(spans, halves, strict=True))
+                         - min(s - h for s, h in zip(spans, halves, strict=True)))  # fmt: skip
+        return _turn_to(scene.finger_axis(), rot[:, int(np.argmin(local))])
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        grasp = self._grasp_point(scene)
+        lo, hi = scene.object_box(self.obj)
+        below_grip = grasp[2] - lo[2]  # from the grip point down to A's bottom
+        dest_xy, dest_top = self._destination(scene)
+        carry_z = max(hi[2], dest_top + below_grip) + CLEARANCE
+        grip_offset = grasp[:2] - scene.position(self.obj)[:2]
+        release = np.array([*(dest_xy + grip_offset), dest_top + below_grip + 0.02])
+
+        def over_object() -> np.ndarray:
+            return np.array([grasp[0], grasp[1], hi[2] + CLEARANCE])
+
+        def at_grasp() -> np.ndarray:
+            return grasp
+
+        def lifted() -> np.ndarray:
+            return np.array([grasp[0], grasp[1], carry_z])
+
+        def over_destination() -> np.ndarray:
+            return np.array([release[0], release[1], carry_z])
+
+        def at_release() -> np.ndarray:
+            return release
+
+        return [
+            Phase("over", over_object, OPEN, tol=0.015),
+            Phase("down", at_grasp, OPEN, tol=0.008),
+            Phase("close", at_grasp, CLOSED, tol=1.0, hold=12),
+            Phase("lift", lifted, CLOSED, tol=0.02),
+            Phase("carry", over_destination, CLOSED, tol=0.015, limit=120),
+            Phase("lower", at_release, CLOSED, tol=0.01),
+            Phase("open", at_release, OPEN, tol=1.0, hold=10),
+            Phase("away", over_destination, OPEN, tol=0.02, limit=200),
+        ]
+
+
+def planner_for(goal: list[list[str]], task: str) -> Callable[[Scene], list[Phase]]:
+    """The plan maker for a single-predicate BDDL goal; other goals have no expert."""
+    if len(goal) != 1:
+        raise InputError(f"{task}: no scripted expert for a goal of {len(goal)} predicates")
+    predicate, *args = goal[0]
+    predicate = predicate.lower()
+    if predicate == "close" and args[0].endswith("_region"):
+        return PushDrawerClosed(args[0])
+    if predicate in ("turnon", "turnoff"):
+        return TurnKnob(args[0], on=predicate == "turnon")
+    if predicate in ("on", "in"):
+        return PickAndPlace(args[0], args[1])
+    raise InputError(f"{task}: no scripted expert for the goal {goal[0]}")
+
+
+def make_expert(env: Any) -> WaypointExpert:
+    """The scripted expert of `env`'s task (a `LiberoEnv`)."""
+    goal = env.raw.parsed_problem["goal_state"]
+    return WaypointExpert(env, planner_for(goal, env.task))
