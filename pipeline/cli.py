@@ -108,7 +108,7 @@ def scenes_for(suite: str, cfg: Any) -> Any:
     from pipeline.envs.scenes import ConditionScene
 
     settings = RenderSettings(cfg.cameras, *cfg.resolution, cfg.quality, cfg.segmentation)
-    return ConditionScene(cfg.condition, cfg.pool, settings)
+    return ConditionScene(cfg.condition, cfg.pool, settings, suite, episodes="demo")
 
 
 @app.command()
@@ -409,11 +409,20 @@ def verify(
 @app.command()
 @clear_errors
 def tasks(suite: Annotated[str, typer.Option(help="A registered suite.")] = "metaworld") -> None:
-    """List the tasks and cameras of a suite."""
+    """List the tasks and cameras of a suite; `*` marks the tasks with a scripted expert (the
+    ones the render stage can make demonstrations of), and a short alias follows where the suite
+    has them."""
     from pipeline.envs import SUITES
 
     found = SUITES.get(suite)
-    typer.echo("tasks: " + " ".join(found.tasks()))
+    if found.experts is None and found.aliases is None:
+        typer.echo("tasks: " + " ".join(found.tasks()))
+    else:
+        typer.echo("tasks (* has a scripted expert):")
+        for task in found.tasks():
+            mark = "*" if found.has_expert(task) else " "
+            short = f"  ({found.aliases(task)})" if found.aliases else ""
+            typer.echo(f"  {mark} {task}{short}")
     typer.echo("cameras: " + " ".join(found.cameras))
 
 

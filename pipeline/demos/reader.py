@@ -60,6 +60,11 @@ class DemoStore:
         return tuple(self.request["tasks"])
 
     @property
+    def suite(self) -> str:
+        """The suite the demonstrations come from (stores that predate the key: MetaWorld)."""
+        return str(self.request.get("suite", "metaworld"))
+
+    @property
     def n_episodes(self) -> int:
         return len(self.episodes["episode"])
 

@@ -212,4 +212,10 @@ def check_request(suite_name: str, cfg: RenderConfig) -> tuple[str, ...]:
         raise InputError(f"unknown {suite_name} camera(s) {bad}; valid: {', '.join(suite.cameras)}")
     if cfg.horizon > suite.horizon:
         raise InputError(f"horizon {cfg.horizon} exceeds {suite_name}'s limit of {suite.horizon}")
+    no_expert = [t for t in tasks if not suite.has_expert(t)]
+    if no_expert:
+        raise InputError(
+            f"no scripted expert for {suite_name} task(s) {no_expert}; tasks with one: "
+            f"{', '.join(suite.experts() if suite.experts else ())}"
+        )
     return tasks

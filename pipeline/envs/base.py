@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -103,6 +103,16 @@ class Suite:
     proprio_dim: int
     canonical_task: Callable[[str], str] = str
     """Maps accepted spellings of a task name to the one stored (e.g. drops a version suffix)."""
+    experts: Callable[[], tuple[str, ...]] | None = None
+    """The tasks with a scripted expert that renders demonstrations (None: every task)."""
+    aliases: Callable[[str], str] | None = None
+    """A short name shown beside each task by `manirep tasks` (None: none)."""
+    tabletop: Any = None
+    """The suite's `Tabletop` (pipeline/envs/tabletop.py): where the visual conditions act."""
+
+    def has_expert(self, task: str) -> bool:
+        """Whether the render stage can make demonstrations of `task`."""
+        return self.experts is None or task in self.experts()
 
 
 SUITES: Registry[Suite] = Registry("suite")

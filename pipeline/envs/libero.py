@@ -24,12 +24,16 @@ from pipeline.envs.libero_tasks import (
     CAMERAS,
     SPLITS,
     EpisodeSplit,
+    alias,
     bddl_file,
     canonical_task,
     init_states,
     libero_tasks,
 )
+from pipeline.envs.libero_experts import EXPERT_TASKS, make_expert
+from pipeline.envs.libero_tabletop import LIBERO_TABLETOP
 from pipeline.envs.render import CameraRig, apply_quality
+from pipeline.envs.tabletop import top_level_roots
 from pipeline.errors import InputError
 
 SceneEdit = Callable[[mujoco.MjSpec], None]
@@ -40,7 +44,7 @@ CONTROL_HZ = 20
 SETTLE_STEPS = 10  # still steps after a reset: the bundled states hold objects above their rest
 SETTLE_ACTION = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0])  # hold the pose, gripper open
 ROBOT_PREFIXES = ("robot0_", "gripper0_", "mount0_")
-TABLE_NAMES = ("table", "floor")
+COLLISION_GROUPS = (0,)  # robosuite keeps collision geoms in group 0 and hides them, as here
 _DOFS = {  # (qpos, qvel) sizes per joint type
     mujoco.mjtJoint.mjJNT_FREE: (7, 6),
     mujoco.mjtJoint.mjJNT_BALL: (4, 3),
@@ -127,14 +131,15 @@ def build_problem(task: str, scene_edit: SceneEdit | None) -> Any:
     raise RuntimeError(f"LIBERO could not place the objects of {task}")
 
 
-def entity_table(model: mujoco.MjModel, objects: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray]:
-    """Entity names (0 background, 1 table/floor, 2 robot, then one per BDDL object or fixture)
-    and the (G,) entity id of every geom."""
+def entity_table(
+    model: mujoco.MjModel, objects: tuple[str, ...]
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """Entity names (0 background, 1 table/floor, 2 robot, then one per BDDL object or fixture,
+    then one per other top-level body with geoms, such as a distractor) and the (G,) entity id
+    of every geom."""
     names = ["background", "table", "robot", *objects]
     index = {f"{name}_main": i for i, name in enumerate(names) if i >= 3}
-    roots = np.arange(model.nbody)
-    while np.any(model.body_parentid[roots] != 0):
-        roots = np.where(model.body_parentid[roots] != 0, model.body_parentid[roots], roots)
+    roots = top_level_roots(model)
     body_entity = np.zeros(model.nbody, dtype=np.int64)
     for body in range(1, model.nbody):
         root = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(roots[body])) or ""
@@ -142,8 +147,13 @@ def entity_table(model: mujoco.MjModel, objects: tuple[str, ...]) -> tuple[tuple
             body_entity[body] = index[root]
         elif root.startswith(ROBOT_PREFIXES):
             body_entity[body] = 2
-        elif root in TABLE_NAMES:
+        elif root.endswith("table") or root == "floor":
             body_entity[body] = 1
+        elif root and np.any(np.isin(model.geom_bodyid, np.flatnonzero(roots == roots[body]))):
+            index[root] = index.get(root, len(names))
+            if index[root] == len(names):
+                names.append(root)
+            body_entity[body] = index[root]
     geom_entity = body_entity[model.geom_bodyid]
     for geom in np.flatnonzero(model.geom_bodyid == 0):  # world geoms: the floor is table, walls not
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(geom)) or ""
@@ -186,7 +196,7 @@ class LiberoEnv:
         apply_quality(self.model, settings)
         objects = (*self._env.fixtures_dict, *self._env.objects_dict)
         self.entities, geom_entity = entity_table(self.model, tuple(objects))
-        self._rig = CameraRig(self.model, settings, frozenset(), geom_entity)
+        self._rig = CameraRig(self.model, settings, frozenset(), geom_entity, COLLISION_GROUPS)
         self._obs: dict[str, np.ndarray] = {}
 
     @property
@@ -223,8 +233,19 @@ class LiberoEnv:
 
     def reset(self, seed: int) -> np.ndarray:
         """Start the episode of `seed` from its init state and let the objects come to rest
-        (`SETTLE_STEPS`, as LIBERO's evaluations wait); returns the state (S,)."""
-        self._env.reset()
+        (`SETTLE_STEPS`, as LIBERO's evaluations wait); returns the state (S,).
+
+        LIBERO's reset places fixtures (which the init state does not hold) with NumPy's global
+        generator; it is seeded from `seed` for the reset and given back its state afterwards,
+        so an episode is a function of its seed alone."""
+        outside = np.random.get_state()
+        np.random.seed(seed % 2**32)
+        try:
+            self._env.reset()
+        finally:
+            np.random.set_state(outside)
+        gripper = self._env.robots[0].gripper
+        gripper.current_action = np.zeros(gripper.dof)  # robosuite keeps it across resets
         self.restore(self.start_state(seed))
         if self._on_reset is not None:
             self._on_reset(self, seed)
@@ -266,8 +287,6 @@ class LiberoEnv:
 
     def expert_action(self, state: np.ndarray) -> np.ndarray:
         """The scripted expert's action for the current sim state (it reads privileged state)."""
-        from pipeline.envs.libero_experts import make_expert
-
         if self._expert is None:
             self._expert = make_expert(self)
         return self._expert.act(self)
@@ -290,5 +309,8 @@ SUITES.add(
         state_dim=STATE_DIM,
         proprio_dim=9,
         canonical_task=canonical_task,
+        experts=lambda: EXPERT_TASKS,
+        aliases=alias,
+        tabletop=LIBERO_TABLETOP,
     ),
 )

@@ -24,6 +24,7 @@ from pipeline.envs.metaworld_tasks import (
     TABLE_BODIES,
     canonical_task,
 )
+from pipeline.envs.metaworld_tabletop import METAWORLD_TABLETOP
 from pipeline.envs.render import CameraRig, apply_quality
 from pipeline.errors import InputError
 
@@ -109,7 +110,9 @@ class MetaWorldEnv:
     """One MetaWorld v3 task, seeded per episode, with the official scripted expert.
 
     Object and goal positions are drawn from the episode seed at each `reset` (as MT1 does), and
-    the goal is part of the state (fully observable, as in MT1).
+    the goal is part of the state (fully observable, as in MT1). `episodes` ('demo' or
+    'rollout') changes nothing here: demonstration and rollout seeds come from disjoint
+    namespaces (`seed_for`), so their episodes are apart already.
     """
 
     def __init__(
@@ -118,6 +121,7 @@ class MetaWorldEnv:
         settings: RenderSettings,
         scene_edit: SceneEdit | None = None,
         on_reset: ResetHook | None = None,
+        episodes: str = "demo",
     ) -> None:
         import metaworld.policies  # plain `import metaworld` does not expose the policies
 
@@ -198,5 +202,6 @@ SUITES.add(
         state_dim=39,
         proprio_dim=4,
         canonical_task=canonical_task,
+        tabletop=METAWORLD_TABLETOP,
     ),
 )

@@ -44,6 +44,7 @@ class CameraRig:
         settings: cameras, size, quality and whether to render segmentation.
         rotated: cameras whose raw image is rotated 180 degrees (made upright with [::-1, ::-1]).
         geom_entity: (G,) uint8 entity id of each geom, for segmentation maps (0 = background).
+        hidden_groups: geom groups not drawn (a suite's collision geoms, e.g. LIBERO's group 0).
     """
 
     def __init__(
@@ -52,9 +53,13 @@ class CameraRig:
         settings: RenderSettings,
         rotated: frozenset[str],
         geom_entity: np.ndarray | None = None,
+        hidden_groups: tuple[int, ...] = (),
     ) -> None:
         self.settings = settings
         self.rotated = rotated
+        self._option = mujoco.MjvOption()
+        for group in hidden_groups:
+            self._option.geomgroup[group] = 0
         self._color = mujoco.Renderer(model, settings.height, settings.width)
         _scene_flags(self._color, settings)
         self._seg = None
@@ -73,7 +78,7 @@ class CameraRig:
         """One uint8 (H, W, 3) frame per camera."""
         frames = {}
         for camera in self.settings.cameras:
-            self._color.update_scene(data, camera=camera)
+            self._color.update_scene(data, camera=camera, scene_option=self._option)
             frames[camera] = self._upright(camera, self._color.render())
         return frames
 
@@ -83,7 +88,7 @@ class CameraRig:
             raise RuntimeError("this rig was built without segmentation=True")
         maps = {}
         for camera in self.settings.cameras:
-            self._seg.update_scene(data, camera=camera)
+            self._seg.update_scene(data, camera=camera, scene_option=self._option)
             raw = self._seg.render()  # (H, W, 2): object id, object type
             geom = np.where(raw[..., 1] == _GEOM, raw[..., 0], -1)
             maps[camera] = self._upright(camera, self._geom_entity[geom])

@@ -7,11 +7,24 @@ condition, pool and seed see the same scene.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from pipeline.envs.base import SUITES, Env, RenderSettings
 from pipeline.envs.conditions import PoolName, build_condition, describe
-from pipeline.envs.metaworld import MetaWorldEnv
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """What an env host builds: a suite's envs under one condition, drawn from one pool, seen
+    through `settings`, with episodes from one split ('demo' for demonstrations and their
+    replays, 'rollout' for evaluation; a suite with bundled start states keeps them apart)."""
+
+    suite: str
+    condition: str
+    pool: PoolName
+    settings: RenderSettings
+    episodes: str = "rollout"
 
 
 class SceneFactory(Protocol):
@@ -29,12 +42,26 @@ class SceneFactory(Protocol):
 class ConditionScene:
     """Draws one value of `condition` per episode seed from `pool` and builds envs showing it."""
 
-    def __init__(self, condition: str, pool: PoolName, settings: RenderSettings) -> None:
+    def __init__(
+        self,
+        condition: str,
+        pool: PoolName,
+        settings: RenderSettings,
+        suite: str = "metaworld",
+        episodes: str = "demo",
+    ) -> None:
         self.name = condition
         self.condition = build_condition(condition)
         self.pool = pool
         self.settings = settings
+        self.suite = SUITES.get(suite)
+        self.episodes = episodes
         self._values: dict[str, Any] = {}
+
+    @classmethod
+    def of(cls, spec: SceneSpec) -> ConditionScene:
+        """The scene factory a `SceneSpec` describes."""
+        return cls(spec.condition, spec.pool, spec.settings, spec.suite, spec.episodes)
 
     def draw(self, task: str, seed: int) -> str:
         """The episode's value, as JSON text (what the episode tables record)."""
@@ -45,23 +72,26 @@ class ConditionScene:
 
     def build(self, task: str, value: str) -> Env:
         """An env of `task` under the drawn `value` (a key returned by `draw`)."""
-        drawn = self._values[value]
-        return MetaWorldEnv(task, self.settings, scene_edit=self.condition.scene_edit(drawn),
-                            on_reset=self.condition.on_reset(drawn))  # fmt: skip
+        drawn, tabletop = self._values[value], self.suite.tabletop
+        return self.suite.make(task, self.settings,
+                               scene_edit=self.condition.scene_edit(drawn, tabletop),
+                               on_reset=self.condition.on_reset(drawn, tabletop),
+                               episodes=self.episodes)  # fmt: skip
 
 
 class CleanScene:
     """The suite's own scene, unchanged."""
 
-    def __init__(self, suite_name: str, settings: RenderSettings) -> None:
+    def __init__(self, suite_name: str, settings: RenderSettings, episodes: str = "demo") -> None:
         self.suite = SUITES.get(suite_name)
         self.settings = settings
+        self.episodes = episodes
 
     def draw(self, task: str, seed: int) -> str:
         return "{}"
 
     def build(self, task: str, value: str) -> Env:
-        return self.suite.make(task, self.settings)
+        return self.suite.make(task, self.settings, episodes=self.episodes)
 
 
 class EnvCache:

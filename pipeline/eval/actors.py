@@ -12,6 +12,7 @@ from pipeline.config import Params
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import FrozenEncoder
 from pipeline.envs.base import RenderSettings
+from pipeline.envs.scenes import SceneSpec
 from pipeline.errors import RunFailed
 from pipeline.eval.rollout import Actor, ExpertActor, PolicyActor
 from pipeline.eval.workers import EnvHost
@@ -38,7 +39,8 @@ def check_online_features(
     if frames == 0:
         return 0.0
     r = demos.request
-    host = EnvHost(r["condition"], r["pool"], demo_settings(demos))
+    spec = SceneSpec(demos.suite, r["condition"], r["pool"], demo_settings(demos), episodes="demo")
+    host = EnvHost(spec)
     try:
         obs, _ = host.reset(str(demos.episodes["task"][0]), int(demos.episodes["seed"][0]))
         encoder.reset(1)

@@ -30,6 +30,7 @@ from pipeline.config import EvalConfig, Params
 from pipeline.demos.reader import DemoStore
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import build_condition
+from pipeline.envs.scenes import SceneSpec
 from pipeline.errors import OutputExistsError
 from pipeline.eval.actors import EXPERT, build_actor, demo_settings
 from pipeline.eval.metrics import summarize
@@ -110,11 +111,12 @@ def roll_condition(
     """Every rollout of one condition: envs in local workers driven from here, or chunks of
     rollouts on the `RayRollouts` actors `remote`; the same episodes either way."""
     pool = "train" if condition == "id" else "eval"
+    spec = SceneSpec(demos.suite, condition, pool, settings, episodes="rollout")
     jobs, camera = jobs_for(demos.tasks, cfg), demos.cameras[0]
     if remote is not None:
-        return remote.run(condition, pool, settings, jobs, instructions, cfg.horizon, cfg.envs,
+        return remote.run(spec, jobs, instructions, cfg.horizon, cfg.envs,
                           cfg.videos_per_condition, camera, progress)  # fmt: skip
-    hosts = start_hosts(cfg.workers, cfg.envs, condition, pool, settings)
+    hosts = start_hosts(cfg.workers, cfg.envs, spec)
     try:
         return run_rollouts(hosts, jobs, actor, instructions, cfg.horizon, condition,
                             cfg.videos_per_condition, camera, progress)  # fmt: skip

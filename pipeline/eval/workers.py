@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.envs.base import RenderSettings
 from pipeline.errors import InputError
+
+if TYPE_CHECKING:
+    from pipeline.envs.scenes import SceneSpec
 
 
 @dataclass
@@ -32,10 +34,10 @@ class Observation:
 class EnvHost:
     """Runs envs of one condition and pool; the same object serves in-process and in a worker."""
 
-    def __init__(self, condition: str, pool: str, settings: RenderSettings) -> None:
+    def __init__(self, spec: SceneSpec) -> None:
         from pipeline.envs.scenes import ConditionScene, EnvCache
 
-        self.scenes = ConditionScene(condition, pool, settings)
+        self.scenes = ConditionScene.of(spec)
         self.cache = EnvCache(self.scenes)
         self.env: Any = None
         self.state: np.ndarray | None = None
@@ -62,10 +64,10 @@ class EnvHost:
         self.cache.close()
 
 
-def _serve(conn: Any, condition: str, pool: str, settings: RenderSettings, n_envs: int) -> None:
+def _serve(conn: Any, spec: SceneSpec, n_envs: int) -> None:
     hosts: list[EnvHost] = []
     try:
-        hosts = [EnvHost(condition, pool, settings) for _ in range(n_envs)]
+        hosts = [EnvHost(spec) for _ in range(n_envs)]
         while True:
             env, command, args = conn.recv()
             if command == "close":
@@ -82,12 +84,10 @@ def _serve(conn: Any, condition: str, pool: str, settings: RenderSettings, n_env
 class Worker:
     """A process that owns `n_envs` `EnvHost`s and answers calls in the order they were sent."""
 
-    def __init__(self, condition: str, pool: str, settings: RenderSettings, n_envs: int) -> None:
+    def __init__(self, spec: SceneSpec, n_envs: int) -> None:
         ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(
-            target=_serve, args=(child, condition, pool, settings, n_envs), daemon=True
-        )
+        self.process = ctx.Process(target=_serve, args=(child, spec, n_envs), daemon=True)
         self.process.start()
         child.close()
 
@@ -125,8 +125,8 @@ class ProcessHost:
 class LocalHost:
     """An `EnvHost` in this process with the same send / receive interface."""
 
-    def __init__(self, condition: str, pool: str, settings: RenderSettings) -> None:
-        self.host = EnvHost(condition, pool, settings)
+    def __init__(self, spec: SceneSpec) -> None:
+        self.host = EnvHost(spec)
         self._answer: Any = None
 
     def send(self, command: str, *args: Any) -> None:
@@ -139,16 +139,14 @@ class LocalHost:
         self.host.close()
 
 
-def start_hosts(
-    n_workers: int, n_envs: int, condition: str, pool: str, settings: RenderSettings
-) -> list[Any]:
+def start_hosts(n_workers: int, n_envs: int, spec: SceneSpec) -> list[Any]:
     """`n_envs` envs stepped in lockstep, spread over `n_workers` processes (0: this process)."""
     if n_workers < 0 or n_envs < 1:
         raise InputError(f"need workers >= 0 and envs >= 1, got workers={n_workers}, envs={n_envs}")
     if n_workers == 0:
-        return [LocalHost(condition, pool, settings) for _ in range(n_envs)]
+        return [LocalHost(spec) for _ in range(n_envs)]
     n_workers = min(n_workers, n_envs)
     shares = [len(range(w, n_envs, n_workers)) for w in range(n_workers)]
-    workers = [Worker(condition, pool, settings, share) for share in shares]
+    workers = [Worker(spec, share) for share in shares]
     # env i lives on worker i % n_workers, as its (i // n_workers)-th env
     return [ProcessHost(workers[i % n_workers], i // n_workers) for i in range(n_envs)]

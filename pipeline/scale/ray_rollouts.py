@@ -16,7 +16,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from pipeline.config import Params
-from pipeline.envs.base import RenderSettings
+from pipeline.envs.scenes import SceneSpec
 from pipeline.eval.rollout import Episode, Job
 from pipeline.scale.ray_cluster import connect, start_actors, worker_failed
 
@@ -48,23 +48,21 @@ class RolloutActor:
         policy_path = Path(policy) if policy else None
         self.actor, _ = build_actor(params, encoder_name, seed, demos, policy_path, check=False)
         self.hosts: list[Any] = []
-        self.scene: tuple | None = None
+        self.scene: SceneSpec | None = None
 
-    def _hosts(self, condition: str, pool: str, settings: RenderSettings, n: int) -> list[Any]:
+    def _hosts(self, spec: SceneSpec, n: int) -> list[Any]:
         from pipeline.eval.workers import LocalHost
 
-        if self.scene != (condition, pool, settings) or len(self.hosts) < n:
+        if self.scene != spec or len(self.hosts) < n:
             for host in self.hosts:
                 host.close()
-            self.hosts = [LocalHost(condition, pool, settings) for _ in range(n)]
-            self.scene = (condition, pool, settings)
+            self.hosts = [LocalHost(spec) for _ in range(n)]
+            self.scene = spec
         return self.hosts
 
     def chunk(
         self,
-        condition: str,
-        pool: str,
-        settings: RenderSettings,
+        spec: SceneSpec,
         jobs: list[Job],
         instructions: dict[str, str],
         horizon: int,
@@ -74,9 +72,9 @@ class RolloutActor:
         """Run `jobs` on this actor's env slots, as `run_rollouts` does in a local run."""
         from pipeline.eval.rollout import run_rollouts
 
-        hosts = self._hosts(condition, pool, settings, len(jobs))
+        hosts = self._hosts(spec, len(jobs))
         return run_rollouts(hosts[: len(jobs)], jobs, self.actor, instructions, horizon,
-                            condition, videos, video_camera, progress=False)  # fmt: skip
+                            spec.condition, videos, video_camera, progress=False)  # fmt: skip
 
 
 class RayRollouts:
@@ -98,9 +96,7 @@ class RayRollouts:
 
     def run(
         self,
-        condition: str,
-        pool: str,
-        settings: RenderSettings,
+        spec: SceneSpec,
         jobs: list[Job],
         instructions: dict[str, str],
         horizon: int,
@@ -118,9 +114,10 @@ class RayRollouts:
         episodes: list[Episode] = []
         recorded: list[tuple[Episode, np.ndarray]] = []
         timings: dict[str, float] = {"env": 0.0}
-        bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
+        bar = tqdm(total=len(jobs), desc=f"rollouts {spec.condition}", unit="ep",
+                   disable=not progress)  # fmt: skip
         submit = lambda actor, c: actor.chunk.remote(  # noqa: E731
-            condition, pool, settings, chunks[c], instructions, horizon, films[c], video_camera
+            spec, chunks[c], instructions, horizon, films[c], video_camera
         )
         try:
             results = ActorPool(self.actors).map(submit, range(len(chunks)))

@@ -36,7 +36,7 @@ def measure(task: str, split: str, episodes: int | None) -> dict:
                 break
     seconds = (time.perf_counter() - started) / n
     env.close()
-    return {"task": task, "alias": alias(task), "split": split, "episodes": n,
+    return {"task": env.task, "alias": alias(env.task), "split": split, "episodes": n,
             "successes": len(steps), "rate": len(steps) / n,
             "median_steps": float(np.median(steps)) if steps else None,
             "seconds_per_episode": round(seconds, 2)}  # fmt: skip

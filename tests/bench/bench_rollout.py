@@ -22,6 +22,7 @@ from pipeline.encoders.base import EncoderOptions
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.metaworld import MetaWorldEnv
 from pipeline.eval.rollout import Job, PolicyActor, run_rollouts
+from pipeline.envs.scenes import SceneSpec
 from pipeline.eval.workers import start_hosts
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle
@@ -74,7 +75,7 @@ def actor() -> PolicyActor:
 
 
 def rollouts(workers: int, envs: int) -> tuple[float, dict]:
-    hosts = start_hosts(workers, envs, "id", "train", SETTINGS)
+    hosts = start_hosts(workers, envs, SceneSpec("metaworld", "id", "train", SETTINGS))
     act = actor()
     try:
         jobs = [Job(TASK, i, 1000 + i) for i in range(EPISODES)]

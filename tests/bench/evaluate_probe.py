@@ -80,7 +80,12 @@ def through_the_pipeline(per_task: int, envs: int, workers: int, horizon: int) -
 
     settings = RenderSettings((CAMERA,), 128, 128, "fast", False)
     actor = MixedActor(policy_actor())
-    hosts = start_hosts(workers, envs, "id", "train", settings)
+    try:  # this tree's signature; the older tree measured beside it took the parts
+        from pipeline.envs.scenes import SceneSpec
+
+        hosts = start_hosts(workers, envs, SceneSpec("metaworld", "id", "train", settings))
+    except ImportError:
+        hosts = start_hosts(workers, envs, "id", "train", settings)
     try:
         run_rollouts(hosts[:1], jobs(1)[:1], actor, TASKS, 5, "id", progress=False)  # warm up
         started = time.perf_counter()

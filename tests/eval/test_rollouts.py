@@ -14,6 +14,7 @@ from pipeline.encoders.base import EncoderOptions
 from pipeline.eval.actors import EXPERT, check_online_features, demo_settings
 from pipeline.eval.evaluate import evaluate, jobs_for
 from pipeline.eval.rollout import ExpertActor, run_rollouts
+from pipeline.envs.scenes import SceneSpec
 from pipeline.eval.workers import start_hosts
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
@@ -34,7 +35,9 @@ OPTIONS = EncoderOptions(image_size=64)
 @pytest.mark.parametrize("workers,envs", [(0, 1), (0, 3), (2, 3)])
 def test_expert_through_the_loop_succeeds(tiny_store, workers, envs):
     demos = DemoStore(tiny_store)
-    hosts = start_hosts(workers, envs, "distractors-easy", "eval", demo_settings(demos))
+    hosts = start_hosts(
+        workers, envs, SceneSpec("metaworld", "distractors-easy", "eval", demo_settings(demos))
+    )
     try:
         jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
         episodes, videos, timings = run_rollouts(
@@ -81,7 +84,7 @@ def test_a_finished_env_starts_the_next_job_and_is_never_acted_for(tiny_store):
     demos = DemoStore(tiny_store)
     jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=3))[:5]
     args = (demos.attrs["instructions"], 150, "id")
-    hosts = start_hosts(0, 2, "id", "train", demo_settings(demos))
+    hosts = start_hosts(0, 2, SceneSpec("metaworld", "id", "train", demo_settings(demos)))
     spy = SpyExpert()
     try:
         episodes, videos, _ = run_rollouts(hosts, jobs, spy, *args, videos=3,

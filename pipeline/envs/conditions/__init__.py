@@ -2,7 +2,7 @@
 
     condition = build_condition("distractors-hard")
     value = condition.draw("eval", seed)          # one value per episode, a frozen dataclass
-    env, value = make_env("hammer", settings, "lighting", "eval", seed)
+    env, value = make_env("hammer", settings, "lighting", "eval", seed)   # suite="metaworld"
     env.reset(seed)
 
 Conditions: `id`, `distractors-{easy,hard}[-movable]`, `textures`, `lighting`.
@@ -12,13 +12,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from pipeline.envs.base import RenderSettings
+from pipeline.envs.base import SUITES, Env, RenderSettings
 from pipeline.envs.conditions.base import CONDITIONS, POOLS, Condition, PoolName, describe
 from pipeline.envs.conditions.distractors import DISTRACTORS, LEVELS
 from pipeline.envs.conditions.identity import IDENTITY
 from pipeline.envs.conditions.lighting import LIGHTING
 from pipeline.envs.conditions.textures import TEXTURES
-from pipeline.envs.metaworld import MetaWorldEnv
 from pipeline.registry import UnknownNameError
 
 DISTRACTOR_FAMILY = "distractors-"
@@ -43,17 +42,23 @@ def build_condition(name: str) -> Condition:
 
 
 def make_env(
-    task: str, settings: RenderSettings, condition_name: str, pool: PoolName, seed: int
-) -> tuple[MetaWorldEnv, Any]:
-    """Draw the value of episode `seed` from `pool` and build the task's env under it.
+    task: str,
+    settings: RenderSettings,
+    condition_name: str,
+    pool: PoolName,
+    seed: int,
+    suite: str = "metaworld",
+    episodes: str = "demo",
+) -> tuple[Env, Any]:
+    """Draw the value of episode `seed` from `pool` and build the suite's task env under it.
 
     Reset the returned env with the same `seed` to get the episode the value was drawn for.
     """
     condition = build_condition(condition_name)
     value = condition.draw(pool, seed)
-    env = MetaWorldEnv(
-        task, settings, scene_edit=condition.scene_edit(value), on_reset=condition.on_reset(value)
-    )
+    tabletop = SUITES.get(suite).tabletop
+    env = SUITES.get(suite).make(task, settings, scene_edit=condition.scene_edit(value, tabletop),
+                                 on_reset=condition.on_reset(value, tabletop), episodes=episodes)  # fmt: skip
     return env, value
 
 

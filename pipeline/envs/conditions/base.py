@@ -3,7 +3,7 @@
 A condition is a named family of scene changes with two disjoint pools of values (train, eval),
 as in Factor World: one value is drawn per episode from the episode seed, then turned into a
 model edit applied before compile (`scene_edit`) and an adjustment made after each reset
-(`on_reset`).
+(`on_reset`), both through the suite's `Tabletop`, so that one value changes any suite's scene.
 """
 
 from __future__ import annotations
@@ -11,14 +11,18 @@ from __future__ import annotations
 import json
 import zlib
 from dataclasses import asdict, is_dataclass
+from collections.abc import Callable
 from typing import Any, Literal, Protocol
 
+import mujoco
 import numpy as np
 
-from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.envs.tabletop import Tabletop
 from pipeline.errors import InputError
 from pipeline.registry import Registry
 
+SceneEdit = Callable[[mujoco.MjSpec], None]
+ResetHook = Callable[[Any, int], None]  # (the env the suite's tabletop reads, episode seed)
 PoolName = Literal["train", "eval"]
 POOLS: tuple[str, ...] = ("train", "eval")
 
@@ -32,11 +36,11 @@ class Condition(Protocol):
         """The value of the episode `seed`, drawn from `pool`; a pure function of its arguments."""
         ...
 
-    def scene_edit(self, value: Any) -> SceneEdit | None:
+    def scene_edit(self, value: Any, tabletop: Tabletop) -> SceneEdit | None:
         """The model edit for `value`, applied to the spec before compile (None: no edit)."""
         ...
 
-    def on_reset(self, value: Any) -> ResetHook | None:
+    def on_reset(self, value: Any, tabletop: Tabletop) -> ResetHook | None:
         """The adjustment made after each reset for `value` (None: nothing to do)."""
         ...
 

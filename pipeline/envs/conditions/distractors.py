@@ -1,8 +1,9 @@
 """`distractors-<level>[-movable]`: extra objects on the table, static or free to be pushed.
 
 Bodies are appended at the end of the worldbody (tasks hard-code qpos indices), parked on the
-floor out of sight, and placed on the table after each reset with an RNG of their own derived
-from the episode seed, clear of the hand, the object, the goal and the task's geoms. Static
+floor out of sight, and placed on the suite's table (its `Tabletop`) after each reset with an
+RNG of their own derived from the episode seed, clear of the hand, the object, the goal and the
+task's geoms. Static
 distractors never collide (contype = conaffinity = 0), so trajectories stay bit-identical to the
 clean scene; movable ones are free bodies with explicit mass and inertia that do collide. After
 placing, only `mj_kinematics` and `mj_camlight` run: `mj_forward` would change the solver's warm
@@ -19,8 +20,9 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.conditions.base import PoolName, condition_rng, draw_rng, pick, uniform
-from pipeline.envs.conditions.placement import read_layout, sample_spots
-from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.envs.conditions.base import ResetHook, SceneEdit
+from pipeline.envs.conditions.placement import sample_spots
+from pipeline.envs.tabletop import Tabletop
 from pipeline.errors import InputError
 
 PREFIX = "distractor_"
@@ -147,15 +149,11 @@ def mass_and_inertia(obj: Distractor) -> tuple[float, np.ndarray]:
     return mass, mass / 5 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
 
 
-def parking_spot(index: int, obj: Distractor) -> list[float]:
-    """A resting place on the floor far outside every camera, used until the object is placed."""
-    return [3.0 + 0.2 * index, 3.5, -0.913 + obj.half_height + 1e-3]
-
-
-def add_distractors(spec: mujoco.MjSpec, value: DistractorValue) -> None:
-    """Append one body per object at the end of the worldbody."""
+def add_distractors(spec: mujoco.MjSpec, value: DistractorValue, tabletop: Tabletop) -> None:
+    """Append one body per object at the end of the worldbody, parked out of sight."""
     for index, obj in enumerate(value.objects):
-        body = spec.worldbody.add_body(name=f"{PREFIX}{index}", pos=parking_spot(index, obj))
+        parked = tabletop.parking(index, obj.half_height)
+        body = spec.worldbody.add_body(name=f"{PREFIX}{index}", pos=parked)
         geom = body.add_geom(
             name=f"{PREFIX}{index}_geom",
             type=SHAPES[obj.shape],
@@ -178,8 +176,14 @@ def _yaw_quat(rng: np.random.Generator) -> np.ndarray:
     return np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
 
 
-def _move(raw_env: Any, index: int, pos: list[float], quat: np.ndarray, movable: bool) -> None:
-    model, data = raw_env.model, raw_env.data
+def _move(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    index: int,
+    pos: list[float],
+    quat: np.ndarray,
+    movable: bool,
+) -> None:
     body = model.body(f"{PREFIX}{index}").id
     if not movable:
         model.body_pos[body], model.body_quat[body] = pos, quat
@@ -190,17 +194,21 @@ def _move(raw_env: Any, index: int, pos: list[float], quat: np.ndarray, movable:
     data.qvel[dof : dof + 6] = 0.0
 
 
-def place_distractors(raw_env: Any, seed: int, value: DistractorValue) -> None:
+def place_distractors(env: Any, seed: int, value: DistractorValue, tabletop: Tabletop) -> None:
     """Put the objects on the table for the episode `seed`; unplaceable ones stay parked."""
     rng = condition_rng("distractor-placement", seed)
-    layout = read_layout(raw_env, PREFIX)
+    model, data = tabletop.model_data(env)
+    layout = tabletop.layout(env, PREFIX)
     spots = sample_spots(rng, tuple(o.radius for o in value.objects), layout, value.band)
     for index, (obj, spot) in enumerate(zip(value.objects, spots, strict=True)):
         quat = _yaw_quat(rng)
-        pos = parking_spot(index, obj) if spot is None else [*spot, obj.half_height + 1e-4]
-        _move(raw_env, index, pos, quat, value.movable)
-    mujoco.mj_kinematics(raw_env.model, raw_env.data)
-    mujoco.mj_camlight(raw_env.model, raw_env.data)
+        if spot is None:
+            pos = tabletop.parking(index, obj.half_height)
+        else:
+            pos = [*spot.tolist(), layout.top + obj.half_height + 1e-4]
+        _move(model, data, index, pos, quat, value.movable)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
 
 
 @dataclass(frozen=True)
@@ -221,13 +229,13 @@ class DistractorCondition:
         objects = tuple(draw_distractor(rng, source, self.level) for _ in range(count))
         return DistractorValue(objects, self.movable, self.level.band)
 
-    def scene_edit(self, value: DistractorValue) -> SceneEdit | None:
+    def scene_edit(self, value: DistractorValue, tabletop: Tabletop) -> SceneEdit | None:
         """Append the objects to the spec before compile."""
-        return lambda spec: add_distractors(spec, value)
+        return lambda spec: add_distractors(spec, value, tabletop)
 
-    def on_reset(self, value: DistractorValue) -> ResetHook | None:
+    def on_reset(self, value: DistractorValue, tabletop: Tabletop) -> ResetHook | None:
         """Place the objects on the table after each reset."""
-        return lambda raw_env, seed: place_distractors(raw_env, seed, value)
+        return lambda env, seed: place_distractors(env, seed, value, tabletop)
 
 
 def condition_name(level: str, movable: bool) -> str:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pipeline.envs.conditions.base import PoolName, check_pool
-from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.envs.conditions.base import PoolName, ResetHook, SceneEdit, check_pool
+from pipeline.envs.tabletop import Tabletop
 
 
 @dataclass(frozen=True)
@@ -24,11 +24,11 @@ class IdentityCondition:
         check_pool(pool)
         return NoChange()
 
-    def scene_edit(self, value: NoChange) -> SceneEdit | None:
+    def scene_edit(self, value: NoChange, tabletop: Tabletop) -> SceneEdit | None:
         """No edit: the task's own model is loaded as it is."""
         return None
 
-    def on_reset(self, value: NoChange) -> ResetHook | None:
+    def on_reset(self, value: NoChange, tabletop: Tabletop) -> ResetHook | None:
         """Nothing to do after reset."""
         return None
 

@@ -2,7 +2,9 @@
 
 The scene's lights and the headlight are rescaled and tinted in the spec; the cast variants dim
 them and add one spot light low on one side of the table, aimed at its centre and falling off
-with distance, so that one side of the scene is lit and the other is in the dark. Train and eval
+with distance, so that one side of the scene is lit and the other is in the dark. Key-light
+positions are drawn in MetaWorld's frame and placed in another suite's scene through its
+`Tabletop` (same side of the robot, same distance and elevation). Train and eval
 pools draw every parameter from disjoint ranges (or disjoint hue sets), so no eval value is ever
 seen in training.
 """
@@ -16,12 +18,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
-from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.envs.conditions.base import PoolName, ResetHook, SceneEdit, draw_rng, pick, uniform
+from pipeline.envs.tabletop import Tabletop
 from pipeline.errors import InputError
 
 KINDS: tuple[str, ...] = ("brighter", "darker", "tinted", "cast-left", "cast-right")
-TABLE_CENTRE = np.array([0.0, 0.6, 0.0])
+TABLE_CENTRE = np.array([0.0, 0.6, 0.0])  # MetaWorld's, the frame key-light positions are in
 KEY_DISTANCE = 1.0  # metres from the table centre to the key light
 KEY_ATTENUATION = (0.2, 0.0, 1.2)  # constant, linear, quadratic: the near side gets ~6x the far
 Range = tuple[float, float]
@@ -117,7 +119,7 @@ def draw_lighting(rng: np.random.Generator, pool: LightingPool) -> LightingValue
     return LightingValue(kind, pool.cast_dim, white, key_pos, uniform(rng, pool.cast_diffuse))
 
 
-def relight(spec: mujoco.MjSpec, value: LightingValue) -> None:
+def relight(spec: mujoco.MjSpec, value: LightingValue, tabletop: Tabletop) -> None:
     """Apply `value` to the spec's lights and headlight."""
     factor = value.scale * np.asarray(value.tint)
     for light in spec.lights:
@@ -128,13 +130,14 @@ def relight(spec: mujoco.MjSpec, value: LightingValue) -> None:
     head.diffuse = np.asarray(head.diffuse) * factor
     head.specular = np.asarray(head.specular) * factor
     if value.key_pos is not None:
-        pos = np.asarray(value.key_pos)
+        pos = tabletop.to_world(spec, np.asarray(value.key_pos) - TABLE_CENTRE)
+        centre = tabletop.centre(spec)
         spec.worldbody.add_light(
             name="condition_key_light",
             directional=False,
             castshadow=True,
             pos=pos,
-            dir=(TABLE_CENTRE - pos) / np.linalg.norm(TABLE_CENTRE - pos),
+            dir=(centre - pos) / np.linalg.norm(centre - pos),
             cutoff=80.0,
             exponent=1.0,
             attenuation=KEY_ATTENUATION,
@@ -156,11 +159,11 @@ class LightingCondition:
         rng = draw_rng(self.name, pool, seed)
         return draw_lighting(rng, self.train if pool == "train" else self.eval)
 
-    def scene_edit(self, value: LightingValue) -> SceneEdit | None:
+    def scene_edit(self, value: LightingValue, tabletop: Tabletop) -> SceneEdit | None:
         """Relight the spec before compile."""
-        return lambda spec: relight(spec, value)
+        return lambda spec: relight(spec, value, tabletop)
 
-    def on_reset(self, value: LightingValue) -> ResetHook | None:
+    def on_reset(self, value: LightingValue, tabletop: Tabletop) -> ResetHook | None:
         """Nothing to do after reset: lights do not move."""
         return None
 

@@ -1,7 +1,7 @@
 """`textures`: procedural table and floor materials (builtin checker, gradient, flat textures).
 
-New textures and materials are added to the spec and the table's visual geoms (body `tablelink`,
-material `table_wood`) and the `floor` geom are pointed at them. Train and eval pools use
+New textures and materials are added to the spec and the table top's and the floor's visual
+geoms (as the suite's `Tabletop` names them) are pointed at them. Train and eval pools use
 disjoint patterns and disjoint colour palettes.
 """
 
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pipeline.envs.conditions.base import PoolName, draw_rng, pick, uniform
-from pipeline.envs.metaworld import ResetHook, SceneEdit
+from pipeline.envs.conditions.base import PoolName, ResetHook, SceneEdit, draw_rng, pick, uniform
+from pipeline.envs.tabletop import Tabletop
 from pipeline.errors import InputError
 
 RGB = tuple[float, float, float]
@@ -28,7 +28,6 @@ MARKS = {
     "cross": mujoco.mjtMark.mjMARK_CROSS,
     "random": mujoco.mjtMark.mjMARK_RANDOM,
 }
-TABLE_MATERIAL = "table_wood"
 TEXTURE_SIZE = 256
 
 
@@ -130,16 +129,14 @@ def add_surface(spec: mujoco.MjSpec, name: str, surface: Surface) -> str:
     return name
 
 
-def retexture(spec: mujoco.MjSpec, value: TextureValue) -> None:
+def retexture(spec: mujoco.MjSpec, value: TextureValue, tabletop: Tabletop) -> None:
     """Point the table's visual geoms and the floor at new procedural materials."""
     table = add_surface(spec, "condition_table", value.table)
     floor = add_surface(spec, "condition_floor", value.floor)
-    table_geoms = [g for g in spec.body("tablelink").geoms if g.material == TABLE_MATERIAL]
-    if not table_geoms:
-        raise InputError(f"body 'tablelink' has no geom with material {TABLE_MATERIAL!r}")
-    for geom in table_geoms:
+    for geom in tabletop.table_geoms(spec):
         geom.material = table
-    spec.geom("floor").material = floor
+    for geom in tabletop.floor_geoms(spec):
+        geom.material = floor
 
 
 @dataclass(frozen=True)
@@ -157,11 +154,11 @@ class TextureCondition:
         table = draw_surface(rng, source, source.table_repeat)
         return TextureValue(table=table, floor=draw_surface(rng, source, source.floor_repeat))
 
-    def scene_edit(self, value: TextureValue) -> SceneEdit | None:
+    def scene_edit(self, value: TextureValue, tabletop: Tabletop) -> SceneEdit | None:
         """Retexture the spec before compile."""
-        return lambda spec: retexture(spec, value)
+        return lambda spec: retexture(spec, value, tabletop)
 
-    def on_reset(self, value: TextureValue) -> ResetHook | None:
+    def on_reset(self, value: TextureValue, tabletop: Tabletop) -> ResetHook | None:
         """Nothing to do after reset."""
         return None
 
