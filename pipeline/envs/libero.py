@@ -155,7 +155,9 @@ def entity_table(
                 names.append(root)
             body_entity[body] = index[root]
     geom_entity = body_entity[model.geom_bodyid]
-    for geom in np.flatnonzero(model.geom_bodyid == 0):  # world geoms: the floor is table, walls not
+    for geom in np.flatnonzero(
+        model.geom_bodyid == 0
+    ):  # world geoms: the floor is table, walls not
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(geom)) or ""
         geom_entity[geom] = 1 if "floor" in name else 0
     if len(names) > 255:

@@ -93,7 +93,9 @@ class LiberoTabletop:
     def floor_geoms(self, spec: mujoco.MjSpec) -> list[Any]:
         named = [g for g in spec.worldbody.geoms if g.name == "floor"]
         bodies = [b for b in spec.worldbody.bodies if b.name == "floor"]
-        return named + [g for b in bodies for g in _subtree_geoms(b)]  # materials only: physics unchanged
+        return named + [
+            g for b in bodies for g in _subtree_geoms(b)
+        ]  # materials only: physics unchanged
 
     def centre(self, spec: mujoco.MjSpec) -> np.ndarray:
         """`REACH` ahead of the robot's base, at its height (the robot stands at table height;
