@@ -32,6 +32,7 @@ from pipeline.envs.libero_tasks import (
 )
 from pipeline.envs.libero_experts import EXPERT_TASKS, make_expert
 from pipeline.envs.libero_tabletop import LIBERO_TABLETOP
+from pipeline.envs.mesh_lod import lighten
 from pipeline.envs.render import CameraRig, apply_quality
 from pipeline.envs.tabletop import top_level_roots
 from pipeline.errors import InputError
@@ -88,8 +89,8 @@ def _problem_class(problem: str) -> type:
     def _initialize_sim(self: Any, xml_string: str | None = None) -> None:
         spec = mujoco.MjSpec.from_string(xml_string or self.model.get_xml())
         self.manirep_base_dofs = _spec_dofs(spec)
-        if self.manirep_scene_edit is not None:
-            self.manirep_scene_edit(spec)
+        for edit in self.manirep_scene_edits:
+            edit(spec)
         self.sim = MjSim(spec.compile())
         self.sim.forward()
         self.initialize_time(self.control_freq)
@@ -97,8 +98,9 @@ def _problem_class(problem: str) -> type:
     return type(base.__name__, (base,), {"_initialize_sim": _initialize_sim})
 
 
-def build_problem(task: str, scene_edit: SceneEdit | None) -> Any:
-    """LIBERO's robosuite env of `task`: Panda, OSC_POSE at 20 Hz, no robosuite rendering."""
+def build_problem(task: str, scene_edits: tuple[SceneEdit, ...] = ()) -> Any:
+    """LIBERO's robosuite env of `task`: Panda, OSC_POSE at 20 Hz, no robosuite rendering; the
+    `scene_edits` run in order on the model spec before it is compiled."""
     import robosuite
     from libero.libero.envs import bddl_utils
     from robosuite.utils.errors import RandomizationError
@@ -106,9 +108,8 @@ def build_problem(task: str, scene_edit: SceneEdit | None) -> Any:
     path = str(bddl_file(task))
     problem = bddl_utils.get_problem_info(path)["problem_name"]
     cls = _problem_class(problem)
-    cls.manirep_scene_edit = None
     env = cls.__new__(cls)
-    env.manirep_scene_edit = scene_edit
+    env.manirep_scene_edits = scene_edits
     env.__init__(
         path,
         robots=["Panda"],
@@ -190,7 +191,10 @@ class LiberoEnv:
             raise InputError(f"unknown episode split {episodes!r}; allowed: {list(SPLITS)}")
         self.settings = settings
         self._starts = init_states(self.task, episodes)
-        self._env = build_problem(self.task, scene_edit)
+        edits = (scene_edit,) if scene_edit is not None else ()
+        if settings.quality == "fast":
+            edits += (lighten,)  # decimated visual meshes: same physics, a quarter of the time
+        self._env = build_problem(self.task, edits)
         self.instruction = " ".join(self._env.parsed_problem["language_instruction"])
         self.max_steps = HORIZON
         self._on_reset = on_reset
