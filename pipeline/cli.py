@@ -244,6 +244,7 @@ def gallery(
     camera: Annotated[str, typer.Option(help="The camera to show.")] = "corner2",
     size: Annotated[int, typer.Option(min=16, help="Image size in pixels.")] = 160,
     pool: Annotated[str, typer.Option(help="Value pool: train or eval.")] = "eval",
+    suite: Annotated[str, typer.Option(help="The suite the tasks belong to.")] = "metaworld",
 ) -> None:
     """A PNG grid of tasks x visual conditions, as the first frame of an episode under each."""
     from pipeline.envs.base import RenderSettings
@@ -252,7 +253,7 @@ def gallery(
 
     names = [c for c in conditions.split(",") if c] or list(CONDITIONS.names())
     settings = RenderSettings((camera,), size, size, "fast")
-    typer.echo(condition_gallery(tasks.split(","), names, settings, camera, out, pool))
+    typer.echo(condition_gallery(tasks.split(","), names, settings, camera, out, pool, suite=suite))
 
 
 @app.command()
@@ -280,9 +281,8 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     camera = render.cameras[0]
     settings = RenderSettings((camera,), 128, 128, "fast")
-    gallery = condition_gallery(
-        render.tasks, cfg.evaluate.conditions, settings, camera, out / "conditions.png"
-    )
+    gallery = condition_gallery(render.tasks, cfg.evaluate.conditions, settings, camera,
+                                out / "conditions.png", suite=suite)  # fmt: skip
     images = [gallery, *sorted(slot_galleries.glob("*/masks.png"))]
     result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}",
                           suite, cfg.report)  # fmt: skip

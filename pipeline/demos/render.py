@@ -155,7 +155,7 @@ def render_demos(
     seconds = time.perf_counter() - started
     frames = writer.frames - frames_before
     instructions = {row["task"]: row["instruction"] for row in writer.rows}
-    producer = {p: version(p) for p in ("manirep", "metaworld", "mujoco")}
+    producer = {p: version(p) for p in ("manirep", *suite.packages)}
     writer.finish(
         {
             "entities": entities,

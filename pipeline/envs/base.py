@@ -107,6 +107,8 @@ class Suite:
     """The tasks with a scripted expert that renders demonstrations (None: every task)."""
     aliases: Callable[[str], str] | None = None
     """A short name shown beside each task by `manirep tasks` (None: none)."""
+    packages: tuple[str, ...] = ()
+    """The installed distributions the suite's scenes come from (recorded in each store)."""
     tabletop: Any = None
     """The suite's `Tabletop` (pipeline/envs/tabletop.py): where the visual conditions act."""
 

@@ -29,7 +29,16 @@ OPEN, CLOSED = -1.0, 1.0
 CLEARANCE = 0.08  # height above an object's top to travel at
 
 # Measured at >= 90% success over the 50 demo init states (see the module docstring).
-EXPERT_TASKS: tuple[str, ...] = ()
+EXPERT_TASKS: tuple[str, ...] = (
+    "KITCHEN_SCENE1_put_the_black_bowl_on_the_plate",
+    "KITCHEN_SCENE3_turn_on_the_stove",
+    "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet",
+    "KITCHEN_SCENE5_close_the_top_drawer_of_the_cabinet",
+    "KITCHEN_SCENE8_turn_off_the_stove",
+    "KITCHEN_SCENE9_turn_on_the_stove",
+    "KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet",
+    "LIVING_ROOM_SCENE2_pick_up_the_milk_and_put_it_in_the_basket",
+)
 
 
 @dataclass

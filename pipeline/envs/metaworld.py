@@ -203,5 +203,6 @@ SUITES.add(
         proprio_dim=4,
         canonical_task=canonical_task,
         tabletop=METAWORLD_TABLETOP,
+        packages=("metaworld", "mujoco"),
     ),
 )

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.envs.base import RenderSettings
+from pipeline.envs.base import SUITES, RenderSettings
 from pipeline.envs.conditions import PoolName, make_env
 from pipeline.errors import InputError
 from pipeline.seeding import seed_for
@@ -24,10 +24,16 @@ SPLIT_OF_POOL = {"train": "demo", "eval": "eval"}
 
 
 def first_frame(
-    task: str, condition: str, settings: RenderSettings, pool: PoolName, seed: int
+    task: str,
+    condition: str,
+    settings: RenderSettings,
+    pool: PoolName,
+    seed: int,
+    suite: str = "metaworld",
 ) -> np.ndarray:
     """The (H, W, 3) uint8 frame of the first camera of `settings` right after reset."""
-    env, _ = make_env(task, settings, condition, pool, seed)
+    episodes = "demo" if pool == "train" else "rollout"
+    env, _ = make_env(task, settings, condition, pool, seed, suite=suite, episodes=episodes)
     try:
         env.reset(seed)
         return env.render()[settings.cameras[0]]
@@ -69,17 +75,20 @@ def condition_gallery(
     out_png: str | Path,
     pool: PoolName = "eval",
     seed: int = 0,
+    suite: str = "metaworld",
 ) -> Path:
     """Render a tasks x conditions grid of first frames from `camera` and save it as a PNG.
 
     Args:
-        tasks: MetaWorld task names, one row each.
+        tasks: task names of `suite`, one row each (labelled by their alias where the suite
+            has short ones).
         conditions: condition names (see `CONDITIONS.names()`), one column each.
         settings: image size and render quality; its camera list is replaced by `camera`.
         camera: the camera every cell is rendered from.
         out_png: where the PNG goes (parent folders are created).
         pool: which pool the condition values are drawn from.
         seed: base seed; row `task` shows episode `seed_for(SPLIT_OF_POOL[pool], seed, task, 0)`.
+        suite: the registered suite the tasks belong to.
 
     Returns:
         The path of the written PNG.
@@ -88,5 +97,7 @@ def condition_gallery(
         raise InputError(f"a gallery needs tasks and conditions, got {tasks!r} x {conditions!r}")
     single = replace(settings, cameras=(camera,), segmentation=False)
     seeds = {t: seed_for(SPLIT_OF_POOL[pool], seed, t, 0) for t in tasks}
-    frames = [[first_frame(t, c, single, pool, seeds[t]) for c in conditions] for t in tasks]
-    return save_grid(frames, list(tasks), list(conditions), Path(out_png))
+    frames = [[first_frame(t, c, single, pool, seeds[t], suite) for c in conditions] for t in tasks]
+    found = SUITES.get(suite)
+    labels = [found.aliases(found.canonical_task(t)) if found.aliases else t for t in tasks]
+    return save_grid(frames, labels, list(conditions), Path(out_png))
