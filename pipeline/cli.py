@@ -473,7 +473,8 @@ export_app = typer.Typer(
     help="Write a demo store in another format (LeRobot).", no_args_is_help=True
 )
 ingest_app = typer.Typer(
-    help="Read a dataset of another format (LeRobot) into a demo store.", no_args_is_help=True
+    help="Read a dataset of another format (LeRobot, LIBERO HDF5) into a demo store.",
+    no_args_is_help=True,
 )
 app.add_typer(export_app, name="export")
 app.add_typer(ingest_app, name="ingest")
@@ -524,6 +525,44 @@ def ingest_lerobot_command(
     demos = DemoStore(path)
     typer.echo(f"{src} -> {path}: {demos.n_episodes} episodes, {demos.n_frames} steps, "
                f"cameras {list(demos.cameras)}")  # fmt: skip
+
+
+@ingest_app.command("libero")
+@clear_errors
+def ingest_libero_command(
+    src: Annotated[Path, typer.Option(help="A folder of LIBERO <task>_demo.hdf5 files, or one.")],
+    out: Annotated[Path, typer.Option(help="The demo store to write.")] = Path("data/demos/libero"),
+    camera: Annotated[
+        list[str] | None,
+        typer.Option(help="A camera to render (repeat for more) [default: agentview]."),
+    ] = None,
+    size: Annotated[int, typer.Option(min=16, help="Image height and width in pixels.")] = 128,
+    quality: Annotated[str, typer.Option(help="Render quality: fast, balanced or default.")] = "fast",
+    segmentation: Annotated[bool, typer.Option(help="Also store entity-id maps.")] = True,
+    demos: Annotated[
+        int | None, typer.Option(min=1, help="Keep the first N demos of each file [default: all].")
+    ] = None,
+    check_replay: Annotated[
+        bool, typer.Option(help="Replay each demo's actions and report the drift per task.")
+    ] = True,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing store at --out.")] = False,
+    metrics: MetricsOption = None,
+) -> None:
+    """Read LIBERO-90's released demonstrations into a demo store, re-rendering every recorded
+    state in its recorded scene (any camera, size, quality, with segmentation)."""
+    from pipeline.demos.ingest_libero import ingest_libero
+    from pipeline.envs.base import RenderSettings
+
+    settings = RenderSettings(tuple(camera or ("agentview",)), size, size, quality, segmentation)  # type: ignore[arg-type]
+    report = ingest_libero(src, out, settings, overwrite, demos, check_replay)
+    for task in report.tasks:
+        row = task.as_dict()
+        drift = "" if row["worst_max_qpos_error"] is None else (
+            f"; replay drift (max |qpos error|) median {row['median_max_qpos_error']:.3g}, "
+            f"worst {row['worst_max_qpos_error']:.3g}")  # fmt: skip
+        typer.echo(f"{task.task}: {row['demos']} demos, {row['steps']} steps{drift}")
+    typer.echo(f"-> {out}")
+    write_metrics(metrics, report.as_dict())
 
 
 def main() -> None:

@@ -48,7 +48,7 @@ def test_bad_params_exit_2_with_message(tmp_path):
 
 def test_unknown_suite_exit_2(tmp_path):
     result = runner.invoke(app, ["tasks", "--suite", "libero-1000"])
-    assert result.exit_code == 2 and "known: metaworld" in result.output
+    assert result.exit_code == 2 and "known: libero, metaworld" in result.output
 
 
 def test_missing_store_exit_2(tmp_path):

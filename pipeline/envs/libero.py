@@ -114,6 +114,7 @@ def build_problem(task: str, scene_edits: tuple[SceneEdit, ...] = ()) -> Any:
         path,
         robots=["Panda"],
         controller_configs=robosuite.load_controller_config(default_controller="OSC_POSE"),
+        initialization_noise=None,  # as LIBERO's own envs: the arm starts at its home pose
         has_renderer=False,
         has_offscreen_renderer=False,
         use_camera_obs=False,
@@ -199,11 +200,21 @@ class LiberoEnv:
         self.max_steps = HORIZON
         self._on_reset = on_reset
         self._expert: Any = None
-        apply_quality(self.model, settings)
+        self._obs: dict[str, np.ndarray] = {}
+        self._rig = self._make_rig()
+
+    def _make_rig(self) -> CameraRig:
+        apply_quality(self.model, self.settings)
         objects = (*self._env.fixtures_dict, *self._env.objects_dict)
         self.entities, geom_entity = entity_table(self.model, tuple(objects))
-        self._rig = CameraRig(self.model, settings, frozenset(), geom_entity, COLLISION_GROUPS)
-        self._obs: dict[str, np.ndarray] = {}
+        return CameraRig(self.model, self.settings, frozenset(), geom_entity, COLLISION_GROUPS)
+
+    def load_recorded_model(self, xml: str) -> None:
+        """Rebuild the scene from a recorded MJCF (a demonstration's `model_file`: its fixtures
+        where they were recorded), with this env's scene edits and render quality."""
+        self._rig.close()
+        self._env.reset_from_xml_string(xml)
+        self._rig = self._make_rig()
 
     @property
     def raw(self) -> Any:

@@ -31,13 +31,36 @@ def demo_settings(demos: DemoStore) -> RenderSettings:
     return RenderSettings(tuple(r["cameras"]), *r["resolution"], r["quality"], r["segmentation"])
 
 
+def _stored_frames_check(
+    encoder: FrozenEncoder, demos: DemoStore, features: FeatureStore, frames: int
+) -> float:
+    """The largest |online - stored| feature difference over demonstration 0's first `frames`
+    stored frames (for recorded stores, whose episodes cannot be replayed from a seed)."""
+    start = int(demos.episodes["start"][0])
+    stop = start + min(frames, int(demos.episodes["length"][0]))
+    worst = 0.0
+    for camera in demos.cameras:
+        encoder.reset(1)  # one stream per camera, as the encode stage runs them
+        images = demos.array(f"frames/{camera}")[start:stop]
+        segs = demos.array(f"seg/{camera}")[start:stop] if encoder.needs_segmentation else None
+        for t in range(stop - start):
+            seg = segs[t][None] if segs is not None else None
+            online = encoder.encode(images[t][None], seg).astype(np.float16).astype(np.float32)
+            stored = features.tokens(camera)[start + t].astype(np.float32)
+            worst = max(worst, float(np.abs(online[0] - stored).max()))
+    return worst
+
+
 def check_online_features(
     encoder: FrozenEncoder, demos: DemoStore, features: FeatureStore, frames: int
 ) -> float:
     """Replay demonstration 0's seed under its condition; the largest |online - stored| feature
-    difference over its first `frames` frames (stored features are float16)."""
+    difference over its first `frames` frames (stored features are float16). A recorded store
+    (no seeds) is checked on its stored frames instead."""
     if frames == 0:
         return 0.0
+    if int(demos.episodes["seed"][0]) < 0:  # a recorded store: no seed to replay
+        return _stored_frames_check(encoder, demos, features, frames)
     r = demos.request
     spec = SceneSpec(demos.suite, r["condition"], r["pool"], demo_settings(demos), episodes="demo")
     host = EnvHost(spec)

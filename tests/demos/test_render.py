@@ -116,5 +116,5 @@ def test_output_under_a_file_is_refused(tiny_render_cfg, tmp_path):
 
 
 def test_unknown_suite(tiny_render_cfg, tmp_path):
-    with pytest.raises(KeyError, match="known: metaworld"):
+    with pytest.raises(KeyError, match="known: libero, metaworld"):
         render_demos("metaworlds", tiny_render_cfg, tmp_path / "s", progress=False)
