@@ -2,39 +2,39 @@
 # (tests/stage_deps.py): a module or data path a stage uses and does not list fails that test.
 stages:
   render:
-    matrix:
-      suite: [metaworld]
-    cmd: >-
-      python stages/render.py --suite ${item.suite} --out data/demos/${item.suite}
-      --previews data/previews/${item.suite} --metrics data/metrics/render/${item.suite}.json
-    deps:
-      - stages/render.py
-      - pipeline/demos
-      - pipeline/envs
-      - pipeline/__init__.py
-      - pipeline/cli.py
-      - pipeline/config.py
-      - pipeline/encoders/__init__.py
-      - pipeline/encoders/base.py
-      - pipeline/errors.py
-      - pipeline/scale/__init__.py
-      - pipeline/scale/ray_cluster.py
-      - pipeline/integrity.py
-      - pipeline/mapping.py
-      - pipeline/policies/__init__.py
-      - pipeline/policies/config.py
-      - pipeline/registry.py
-      - pipeline/seeding.py
-      - pipeline/slots/__init__.py
-      - pipeline/slots/config.py
-      - pipeline/storage.py
-    params:
-      - render.${item.suite}
-    outs:
-      - data/demos/${item.suite}
-      - data/previews/${item.suite}
-    metrics:
-      - data/metrics/render/${item.suite}.json
+    foreach: ${render}   # one stage per suite section of `render:` (render@metaworld, render@libero)
+    do:
+      cmd: >-
+        python stages/render.py --suite ${key} --out data/demos/${key}
+        --previews data/previews/${key} --metrics data/metrics/render/${key}.json
+      deps:
+        - stages/render.py
+        - pipeline/demos
+        - pipeline/envs
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/encoders/__init__.py
+        - pipeline/encoders/base.py
+        - pipeline/errors.py
+        - pipeline/scale/__init__.py
+        - pipeline/scale/ray_cluster.py
+        - pipeline/integrity.py
+        - pipeline/mapping.py
+        - pipeline/policies/__init__.py
+        - pipeline/policies/config.py
+        - pipeline/registry.py
+        - pipeline/seeding.py
+        - pipeline/slots/__init__.py
+        - pipeline/slots/config.py
+        - pipeline/storage.py
+      params:
+        - render.${key}
+      outs:
+        - data/demos/${key}
+        - data/previews/${key}
+      metrics:
+        - data/metrics/render/${key}.json
 
   encode:
     foreach: ${encoders}

@@ -36,7 +36,9 @@ def recorded_xml(env: LiberoEnv) -> str:
         if body.get("name", "").endswith("_main"):
             pos = env.model.body(body.get("name")).pos
             body.set("pos", " ".join(repr(float(v)) for v in pos))
-    return ET.tostring(root, encoding="unicode").replace(str(libero_path("assets")) + "/", ELSEWHERE)
+    return ET.tostring(root, encoding="unicode").replace(
+        str(libero_path("assets")) + "/", ELSEWHERE
+    )
 
 
 def write_demo_file(path, episodes: int = 2, steps: int = 30) -> list[np.ndarray]:
@@ -136,4 +138,6 @@ def test_another_layout_and_unknown_tasks_are_refused(tmp_path):
     with pytest.raises(InputError, match="unknown LIBERO-90 task"):
         ingest_libero(unknown, tmp_path / "s3", SETTINGS, progress=False)
     with pytest.raises(InputError, match="unknown LIBERO camera"):
-        ingest_libero(unknown, tmp_path / "s4", RenderSettings(("corner2",), 32, 32), progress=False)
+        ingest_libero(
+            unknown, tmp_path / "s4", RenderSettings(("corner2",), 32, 32), progress=False
+        )
