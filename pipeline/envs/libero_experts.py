@@ -34,10 +34,15 @@ EXPERT_TASKS: tuple[str, ...] = (
     "KITCHEN_SCENE3_turn_on_the_stove",
     "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet",
     "KITCHEN_SCENE5_close_the_top_drawer_of_the_cabinet",
+    "KITCHEN_SCENE7_put_the_white_bowl_on_the_plate",
     "KITCHEN_SCENE8_turn_off_the_stove",
     "KITCHEN_SCENE9_turn_on_the_stove",
     "KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet",
+    "LIVING_ROOM_SCENE1_pick_up_the_alphabet_soup_and_put_it_in_the_basket",
+    "LIVING_ROOM_SCENE1_pick_up_the_ketchup_and_put_it_in_the_basket",
+    "LIVING_ROOM_SCENE2_pick_up_the_butter_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE2_pick_up_the_milk_and_put_it_in_the_basket",
+    "LIVING_ROOM_SCENE2_pick_up_the_orange_juice_and_put_it_in_the_basket",
 )
 
 
