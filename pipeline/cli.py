@@ -99,6 +99,8 @@ def render(
         f"{summary.frames} steps, {summary.retries} retries, "
         f"{summary.steps_per_second:.1f} steps/s -> {out}; contact sheets: {sheets[0].parent}"
     )
+    for task, (ok, n) in summary.tries.items():
+        typer.echo(f"  expert on {task}: {ok}/{n} tries succeeded ({ok / n:.0%})")
     write_metrics(metrics, summary.as_dict())
 
 

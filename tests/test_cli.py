@@ -31,6 +31,8 @@ def test_render_info_preview(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads(metrics.read_text())
     assert summary["episodes"] == 1 and summary["frames"] > 10 and summary["frames_per_second"] > 0
+    assert summary["expert_success"] == {"button-press": 1.0}
+    assert "expert on button-press: 1/1 tries succeeded (100%)" in result.output
     assert (sheets / "button-press.png").stat().st_size > 1000
     again = runner.invoke(app, args)
     assert again.exit_code == 2 and "already exists" in again.output

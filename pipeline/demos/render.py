@@ -10,7 +10,7 @@ Shape legend: L episode length, H, W image size, S state, P proprio, A action.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,12 @@ class RenderSummary:
     frames: int
     retries: int
     seconds: float
+    tries: dict[str, tuple[int, int]] = field(default_factory=dict)
+    """task -> (successful tries, tries) of the expert over the demos rendered now."""
+
+    def expert_success(self) -> dict[str, float]:
+        """The expert's success rate per task over this run's tries."""
+        return {task: ok / n for task, (ok, n) in self.tries.items() if n}
 
     @property
     def steps_per_second(self) -> float:
@@ -50,6 +56,7 @@ class RenderSummary:
             "retries": self.retries,
             "seconds": round(self.seconds, 2),
             "frames_per_second": round(self.steps_per_second, 2),
+            "expert_success": {t: round(r, 4) for t, r in self.expert_success().items()},
         }
 
 
@@ -134,6 +141,7 @@ def render_demos(
     done = writer.done()
     frames_before = writer.frames
     retries, rendered, entities = 0, 0, {}
+    tries: dict[str, tuple[int, int]] = {}
     started = time.perf_counter()
     bar = tqdm(total=len(tasks) * cfg.demos_per_task, initial=len(done), unit="demo",
                desc=f"render {suite_name}", disable=not progress)  # fmt: skip
@@ -145,6 +153,8 @@ def render_demos(
                 row, episode, failed = _one_demo(envs, task, task_id, index, cfg)
                 writer.add_episode(row, episode)
                 retries, rendered = retries + failed, rendered + 1
+                ok, n = tries.get(task, (0, 0))
+                tries[task] = (ok + 1, n + failed + 1)
                 bar.update(1)
                 bar.set_postfix(task=task, retries=retries)
             env = envs.get(task, envs.scenes.draw(task, seed_for("demo", cfg.seed, task, 0)))
@@ -164,7 +174,7 @@ def render_demos(
             "arrays": [spec.name for spec in arrays],
         }
     )
-    return RenderSummary(len(writer.rows), rendered, frames, retries, seconds)
+    return RenderSummary(len(writer.rows), rendered, frames, retries, seconds, tries)
 
 
 def _one_demo(
