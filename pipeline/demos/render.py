@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 from pipeline.config import RenderConfig
 from pipeline.demos.schema import SCHEMA, demo_arrays
 from pipeline.demos.writer import StoreWriter
-from pipeline.envs.base import SUITES, Env, RenderSettings
+from pipeline.envs.base import SUITES, Env, RenderSettings, require_known
 from pipeline.envs.scenes import CleanScene, EnvCache, SceneFactory
 from pipeline.errors import InputError
 from pipeline.mapping import to_mapping
@@ -214,12 +214,8 @@ def check_request(suite_name: str, cfg: RenderConfig) -> tuple[str, ...]:
     tasks = tuple(suite.canonical_task(t) for t in cfg.tasks)
     if len(set(tasks)) != len(tasks):
         raise InputError(f"tasks repeat: {list(cfg.tasks)}")
-    unknown = [t for t in tasks if t not in known]
-    if unknown:
-        raise InputError(f"unknown {suite_name} task(s) {unknown}; valid: {', '.join(known)}")
-    bad = [c for c in cfg.cameras if c not in suite.cameras]
-    if bad:
-        raise InputError(f"unknown {suite_name} camera(s) {bad}; valid: {', '.join(suite.cameras)}")
+    require_known(f"{suite_name} task", tasks, known)
+    require_known(f"{suite_name} camera", cfg.cameras, suite.cameras)
     if cfg.horizon > suite.horizon:
         raise InputError(f"horizon {cfg.horizon} exceeds {suite_name}'s limit of {suite.horizon}")
     no_expert = [t for t in tasks if not suite.has_expert(t)]

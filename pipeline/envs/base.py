@@ -5,7 +5,7 @@ Shape legend: H, W image height and width; P proprio dim; S state dim; A action 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
@@ -13,6 +13,18 @@ import numpy as np
 
 from pipeline.errors import InputError
 from pipeline.registry import Registry
+
+
+def require_known(
+    what: str, names: Sequence[str], known: Sequence[str], shown: Sequence[str] | None = None
+) -> None:
+    """An error naming the `names` not in `known` (reported as the matching `shown` entries,
+    e.g. as the user spelled them) and listing the valid ones."""
+    shown = names if shown is None else shown
+    unknown = [s for n, s in zip(names, shown, strict=True) if n not in known]
+    if unknown:
+        raise InputError(f"unknown {what}(s) {unknown}; valid: {', '.join(known)}")
+
 
 Quality = Literal["fast", "balanced", "default"]
 QUALITIES: tuple[str, ...] = ("fast", "balanced", "default")

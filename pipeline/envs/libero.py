@@ -19,7 +19,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from pipeline.envs.base import SUITES, RenderSettings, Step, Suite
+from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
 from pipeline.envs.libero_tasks import (
     CAMERAS,
     SPLITS,
@@ -56,19 +56,14 @@ _DOFS = {  # (qpos, qvel) sizes per joint type
 
 def check_tasks(tasks: tuple[str, ...]) -> tuple[str, ...]:
     """BDDL names of `tasks` (names or aliases); an unknown one is an error listing the valid."""
-    known = libero_tasks()
     out = tuple(canonical_task(t) for t in tasks)
-    unknown = [t for t, c in zip(tasks, out, strict=True) if c not in known]
-    if unknown:
-        raise InputError(f"unknown LIBERO-90 task(s) {unknown}; valid: {', '.join(known)}")
+    require_known("LIBERO-90 task", out, libero_tasks(), shown=tasks)
     return out
 
 
 def check_cameras(cameras: tuple[str, ...]) -> None:
     """A camera LIBERO does not have is an error listing the valid ones."""
-    unknown = [c for c in cameras if c not in CAMERAS]
-    if unknown:
-        raise InputError(f"unknown LIBERO camera(s) {unknown}; valid: {', '.join(CAMERAS)}")
+    require_known("LIBERO camera", cameras, CAMERAS)
 
 
 def _spec_dofs(spec: mujoco.MjSpec) -> tuple[int, int]:
@@ -142,6 +137,7 @@ def entity_table(
     names = ["background", "table", "robot", *objects]
     index = {f"{name}_main": i for i, name in enumerate(names) if i >= 3}
     roots = top_level_roots(model)
+    drawn = set(roots[model.geom_bodyid].tolist())  # top-level bodies with a geom under them
     body_entity = np.zeros(model.nbody, dtype=np.int64)
     for body in range(1, model.nbody):
         root = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(roots[body])) or ""
@@ -151,7 +147,7 @@ def entity_table(
             body_entity[body] = 2
         elif root.endswith("table") or root == "floor":
             body_entity[body] = 1
-        elif root and np.any(np.isin(model.geom_bodyid, np.flatnonzero(roots == roots[body]))):
+        elif root and roots[body] in drawn:
             index[root] = index.get(root, len(names))
             if index[root] == len(names):
                 names.append(root)

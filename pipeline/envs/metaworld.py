@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from pipeline.envs.base import SUITES, RenderSettings, Step, Suite
+from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
 from pipeline.envs.metaworld_tasks import (
     CAMERAS,
     INSTRUCTIONS,
@@ -42,19 +42,14 @@ def metaworld_tasks() -> tuple[str, ...]:
 
 def check_tasks(tasks: tuple[str, ...]) -> tuple[str, ...]:
     """Canonical names of `tasks`; an unknown one is an error listing the valid ones."""
-    known = metaworld_tasks()
     out = tuple(canonical_task(t) for t in tasks)
-    unknown = [t for t in out if t not in known]
-    if unknown:
-        raise InputError(f"unknown MetaWorld task(s) {unknown}; valid: {', '.join(known)}")
+    require_known("MetaWorld task", out, metaworld_tasks())
     return out
 
 
 def check_cameras(cameras: tuple[str, ...]) -> None:
     """An unknown camera is an error listing the valid ones."""
-    unknown = [c for c in cameras if c not in CAMERAS]
-    if unknown:
-        raise InputError(f"unknown MetaWorld camera(s) {unknown}; valid: {', '.join(CAMERAS)}")
+    require_known("MetaWorld camera", cameras, CAMERAS)
 
 
 def _env_class(task: str, scene_edit: SceneEdit | None) -> type:

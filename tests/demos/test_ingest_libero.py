@@ -21,7 +21,7 @@ from pipeline.errors import InputError
 
 TASK = "KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet"
 SETTINGS = RenderSettings(("agentview",), 32, 32, "fast", segmentation=True)
-ELSEWHERE = "/home/someone/LIBERO/libero/libero/assets/"
+ELSEWHERE = "recorded-elsewhere/LIBERO/libero/libero/assets/"  # as another checkout spells them
 
 
 def recorded_xml(env: LiberoEnv) -> str:
