@@ -37,64 +37,67 @@ stages:
         - data/metrics/render/${key}.json
 
   encode:
-    foreach: ${encoders}
-    do:
-      cmd: >-
-        python stages/encode.py --encoder ${key} --demos data/demos/${encode.suite}
-        --out data/features/${encode.suite}/${key}.zarr
-        --metrics data/metrics/encode/${encode.suite}/${key}.json
-      deps:
-        - stages/encode.py
-        - pipeline/encoders
-        - pipeline/features
-        - pipeline/__init__.py
-        - pipeline/cli.py
-        - pipeline/config.py
-        - pipeline/demos/__init__.py
-        - pipeline/demos/reader.py
-        - pipeline/demos/schema.py
-        - pipeline/demos/windows.py
-        - pipeline/demos/writer.py
-        - pipeline/errors.py
-        - pipeline/scale/__init__.py
-        - pipeline/scale/ray_cluster.py
-        - pipeline/scale/ray_encode.py
-        - pipeline/integrity.py
-        - pipeline/mapping.py
-        - pipeline/policies/__init__.py
-        - pipeline/policies/config.py
-        - pipeline/registry.py
-        - pipeline/slots/__init__.py
-        - pipeline/slots/augment.py
-        - pipeline/slots/checkpoint.py
-        - pipeline/slots/config.py
-        - pipeline/slots/data.py
-        - pipeline/slots/dinosaur.py
-        - pipeline/slots/encoders.py
-        - pipeline/slots/released.py
-        - pipeline/slots/slot_attention.py
-        - pipeline/slots/videosaur.py
-        - pipeline/storage.py
-        - pipeline/zoo.py
-        - data/demos/${encode.suite}
-      params:
-        - encoders.${key}
-        - encode
-      outs:
-        - data/features/${encode.suite}/${key}.zarr
-      metrics:
-        - data/metrics/encode/${encode.suite}/${key}.json
+    matrix:
+      suite: ${sweep.suites}
+      encoder: ${encoders}   # its keys
+    cmd: >-
+      python stages/encode.py --suite ${item.suite} --encoder ${item.encoder}
+      --demos data/demos/${item.suite}
+      --out data/features/${item.suite}/${item.encoder}.zarr
+      --metrics data/metrics/encode/${item.suite}/${item.encoder}.json
+    deps:
+      - stages/encode.py
+      - pipeline/encoders
+      - pipeline/features
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/demos/writer.py
+      - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/scale/ray_encode.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/policies/__init__.py
+      - pipeline/policies/config.py
+      - pipeline/registry.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/augment.py
+      - pipeline/slots/checkpoint.py
+      - pipeline/slots/config.py
+      - pipeline/slots/data.py
+      - pipeline/slots/dinosaur.py
+      - pipeline/slots/encoders.py
+      - pipeline/slots/released.py
+      - pipeline/slots/slot_attention.py
+      - pipeline/slots/videosaur.py
+      - pipeline/storage.py
+      - pipeline/zoo.py
+      - data/demos/${item.suite}
+    params:
+      - encoders.${item.encoder}
+      - encode
+    outs:
+      - data/features/${item.suite}/${item.encoder}.zarr
+    metrics:
+      - data/metrics/encode/${item.suite}/${item.encoder}.json
 
   train:
     matrix:
+      suite: ${sweep.suites}
       encoder: ${sweep.encoders}
       seed: ${sweep.seeds}
     cmd: >-
-      python stages/train.py --encoder ${item.encoder} --seed ${item.seed}
-      --demos data/demos/${train.suite}
-      --features data/features/${train.suite}/${item.encoder}.zarr
-      --out data/models/policy/${train.suite}/${item.encoder}/${item.seed}
-      --metrics data/metrics/train/${train.suite}/${item.encoder}/${item.seed}.json
+      python stages/train.py --suite ${item.suite} --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --features data/features/${item.suite}/${item.encoder}.zarr
+      --out data/models/policy/${item.suite}/${item.encoder}/${item.seed}
+      --metrics data/metrics/train/${item.suite}/${item.encoder}/${item.seed}.json
     deps:
       - stages/train.py
       - pipeline/features
@@ -120,27 +123,28 @@ stages:
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
       - pipeline/storage.py
-      - data/demos/${train.suite}
-      - data/features/${train.suite}/${item.encoder}.zarr
+      - data/demos/${item.suite}
+      - data/features/${item.suite}/${item.encoder}.zarr
     params:
       - train
     outs:
-      - data/models/policy/${train.suite}/${item.encoder}/${item.seed}/policy
+      - data/models/policy/${item.suite}/${item.encoder}/${item.seed}/policy
     plots:
-      - data/models/policy/${train.suite}/${item.encoder}/${item.seed}/log.csv:
+      - data/models/policy/${item.suite}/${item.encoder}/${item.seed}/log.csv:
           x: step
           y: train_loss
     metrics:
-      - data/metrics/train/${train.suite}/${item.encoder}/${item.seed}.json
+      - data/metrics/train/${item.suite}/${item.encoder}/${item.seed}.json
 
   train_blind:
     matrix:
+      suite: ${sweep.suites}
       seed: ${sweep.seeds}
     cmd: >-
-      python stages/train.py --encoder blind --seed ${item.seed}
-      --demos data/demos/${train.suite}
-      --out data/models/policy/${train.suite}/blind/${item.seed}
-      --metrics data/metrics/train/${train.suite}/blind/${item.seed}.json
+      python stages/train.py --suite ${item.suite} --encoder blind --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --out data/models/policy/${item.suite}/blind/${item.seed}
+      --metrics data/metrics/train/${item.suite}/blind/${item.seed}.json
     deps:
       - stages/train.py
       - pipeline/features
@@ -166,27 +170,28 @@ stages:
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
       - pipeline/storage.py
-      - data/demos/${train.suite}
+      - data/demos/${item.suite}
     params:
       - train
     outs:
-      - data/models/policy/${train.suite}/blind/${item.seed}/policy
+      - data/models/policy/${item.suite}/blind/${item.seed}/policy
     plots:
-      - data/models/policy/${train.suite}/blind/${item.seed}/log.csv:
+      - data/models/policy/${item.suite}/blind/${item.seed}/log.csv:
           x: step
           y: train_loss
     metrics:
-      - data/metrics/train/${train.suite}/blind/${item.seed}.json
+      - data/metrics/train/${item.suite}/blind/${item.seed}.json
 
   evaluate:
     matrix:
+      suite: ${sweep.suites}
       encoder: ${sweep.encoders}
       seed: ${sweep.seeds}
     cmd: >-
-      python stages/evaluate.py --encoder ${item.encoder} --seed ${item.seed}
-      --demos data/demos/${evaluate.suite}
-      --out data/eval/${evaluate.suite}/${item.encoder}/${item.seed}
-      --metrics data/metrics/eval/${evaluate.suite}/${item.encoder}/${item.seed}.json
+      python stages/evaluate.py --suite ${item.suite} --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --out data/eval/${item.suite}/${item.encoder}/${item.seed}
+      --metrics data/metrics/eval/${item.suite}/${item.encoder}/${item.seed}.json
     deps:
       - stages/evaluate.py
       - pipeline/encoders
@@ -222,24 +227,25 @@ stages:
       - pipeline/slots/videosaur.py
       - pipeline/storage.py
       - pipeline/zoo.py
-      - data/demos/${evaluate.suite}
-      - data/features/${evaluate.suite}/${item.encoder}.zarr
-      - data/models/policy/${evaluate.suite}/${item.encoder}/${item.seed}/policy
+      - data/demos/${item.suite}
+      - data/features/${item.suite}/${item.encoder}.zarr
+      - data/models/policy/${item.suite}/${item.encoder}/${item.seed}/policy
     params:
       - evaluate
     outs:
-      - data/eval/${evaluate.suite}/${item.encoder}/${item.seed}
+      - data/eval/${item.suite}/${item.encoder}/${item.seed}
     metrics:
-      - data/metrics/eval/${evaluate.suite}/${item.encoder}/${item.seed}.json
+      - data/metrics/eval/${item.suite}/${item.encoder}/${item.seed}.json
 
   evaluate_blind:
     matrix:
+      suite: ${sweep.suites}
       seed: ${sweep.seeds}
     cmd: >-
-      python stages/evaluate.py --encoder blind --seed ${item.seed}
-      --demos data/demos/${evaluate.suite}
-      --out data/eval/${evaluate.suite}/blind/${item.seed}
-      --metrics data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json
+      python stages/evaluate.py --suite ${item.suite} --encoder blind --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --out data/eval/${item.suite}/blind/${item.seed}
+      --metrics data/metrics/eval/${item.suite}/blind/${item.seed}.json
     deps:
       - stages/evaluate.py
       - pipeline/encoders
@@ -275,18 +281,18 @@ stages:
       - pipeline/slots/videosaur.py
       - pipeline/storage.py
       - pipeline/zoo.py
-      - data/demos/${evaluate.suite}
-      - data/models/policy/${evaluate.suite}/blind/${item.seed}/policy
+      - data/demos/${item.suite}
+      - data/models/policy/${item.suite}/blind/${item.seed}/policy
     params:
       - evaluate
     outs:
-      - data/eval/${evaluate.suite}/blind/${item.seed}
+      - data/eval/${item.suite}/blind/${item.seed}
     metrics:
-      - data/metrics/eval/${evaluate.suite}/blind/${item.seed}.json
+      - data/metrics/eval/${item.suite}/blind/${item.seed}.json
 
   report:
     cmd: >-
-      python stages/report.py --evals data/eval/${evaluate.suite} --out data/report
+      python stages/report.py --evals data/eval --out data/report
       --metrics data/metrics/report.json
     deps:
       - stages/report.py
@@ -307,10 +313,11 @@ stages:
       - pipeline/seeding.py
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
-      - data/eval/${evaluate.suite}
+      - data/eval
       - data/models/slots       # the slot models' mask galleries
     params:
-      - evaluate.conditions
+      - evaluate        # its conditions, per suite
+      - sweep.suites
       - render
       - report
     outs:
@@ -337,7 +344,7 @@ stages:
     foreach: ${pretrain}
     do:
       cmd: >-
-        python stages/pretrain.py --name ${key} --demos data/demos/${encode.suite}
+        python stages/pretrain.py --name ${key} --demos data/demos/${item.suite}
         --out data/models/slots/${key} --metrics data/metrics/pretrain/${key}.json
         --cache data/cache/slots
       deps:
@@ -361,7 +368,7 @@ stages:
         - pipeline/policies/config.py
         - pipeline/registry.py
         - pipeline/storage.py
-        - data/demos/${encode.suite}
+        - data/demos/${item.suite}
       params:
         - pretrain.${key}
       outs:
@@ -370,53 +377,55 @@ stages:
         - data/metrics/pretrain/${key}.json
 
   encode_slots:
-    foreach: ${pretrain}
-    do:
-      cmd: >-
-        python stages/encode.py --encoder ${key} --demos data/demos/${encode.suite}
-        --out data/features/${encode.suite}/${key}.zarr
-        --metrics data/metrics/encode/${encode.suite}/${key}.json
-      deps:
-        - stages/encode.py
-        - pipeline/encoders
-        - pipeline/features
-        - pipeline/__init__.py
-        - pipeline/cli.py
-        - pipeline/config.py
-        - pipeline/demos/__init__.py
-        - pipeline/demos/reader.py
-        - pipeline/demos/schema.py
-        - pipeline/demos/windows.py
-        - pipeline/demos/writer.py
-        - pipeline/errors.py
-        - pipeline/scale/__init__.py
-        - pipeline/scale/ray_cluster.py
-        - pipeline/scale/ray_encode.py
-        - pipeline/integrity.py
-        - pipeline/mapping.py
-        - pipeline/policies/__init__.py
-        - pipeline/policies/config.py
-        - pipeline/registry.py
-        - pipeline/slots/__init__.py
-        - pipeline/slots/augment.py
-        - pipeline/slots/checkpoint.py
-        - pipeline/slots/config.py
-        - pipeline/slots/data.py
-        - pipeline/slots/dinosaur.py
-        - pipeline/slots/encoders.py
-        - pipeline/slots/released.py
-        - pipeline/slots/slot_attention.py
-        - pipeline/slots/videosaur.py
-        - pipeline/storage.py
-        - pipeline/zoo.py
-        - data/demos/${encode.suite}
-        - data/models/slots/${key}
-      params:
-        - encode
-      outs:
-        - data/features/${encode.suite}/${key}.zarr
-      metrics:
-        - data/metrics/encode/${encode.suite}/${key}.json
+    matrix:
+      suite: ${sweep.suites}
+      model: ${pretrain}   # its keys
+    cmd: >-
+      python stages/encode.py --suite ${item.suite} --encoder ${item.model}
+      --demos data/demos/${item.suite}
+      --out data/features/${item.suite}/${item.model}.zarr
+      --metrics data/metrics/encode/${item.suite}/${item.model}.json
+    deps:
+      - stages/encode.py
+      - pipeline/encoders
+      - pipeline/features
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/demos/writer.py
+      - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/scale/ray_encode.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/policies/__init__.py
+      - pipeline/policies/config.py
+      - pipeline/registry.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/augment.py
+      - pipeline/slots/checkpoint.py
+      - pipeline/slots/config.py
+      - pipeline/slots/data.py
+      - pipeline/slots/dinosaur.py
+      - pipeline/slots/encoders.py
+      - pipeline/slots/released.py
+      - pipeline/slots/slot_attention.py
+      - pipeline/slots/videosaur.py
+      - pipeline/storage.py
+      - pipeline/zoo.py
+      - data/demos/${item.suite}
+      - data/models/slots/${item.model}
+    params:
+      - encode
+    outs:
+      - data/features/${item.suite}/${item.model}.zarr
+    metrics:
+      - data/metrics/encode/${item.suite}/${item.model}.json
 
 plots:
   - slot-pretraining-loss:

@@ -29,15 +29,15 @@ encoders:
     image_size: 160
 
 encode:
-  suite: metaworld
   batch_size: 32
   threads: 0
   backend: local    # ray: episodes over `workers` Ray actors (docs/scale-out.md)
   workers: 2
   ray_address: ""   # "" uses RAY_ADDRESS, else a local cluster
 
-# The policies trained and evaluated: encoders x seeds, plus the blind baseline for each seed.
+# The policies trained and evaluated: suites x encoders x seeds, plus the blind baseline per suite and seed.
 sweep:
+  suites: [metaworld]   # one render.<suite> section each
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
 
@@ -46,6 +46,7 @@ sweep:
 pretrain:
   dinosaur:
     model: dinosaur
+    suite: metaworld          # trained on this suite's demos
     image_size: 160
     n_slots: 8
     target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
@@ -60,6 +61,7 @@ pretrain:
     score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
   videosaur:
     model: videosaur
+    suite: metaworld          # trained on this suite's demos
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
@@ -81,7 +83,6 @@ pretrain:
     score_every: 400
 
 train:
-  suite: metaworld
   history: 2
   chunk: 10
   width: 192
@@ -103,7 +104,6 @@ train:
   nproc: 1
 
 evaluate:
-  suite: metaworld
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 4
   horizon: 200
@@ -116,6 +116,7 @@ evaluate:
   threads: 0
   backend: local    # ray: whole waves over `workers` Ray actors (docs/scale-out.md)
   ray_address: ""
+  per_suite: {}     # keys that differ in one suite of sweep.suites, e.g. {libero: {horizon: 300}}
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:

@@ -23,6 +23,10 @@ app = typer.Typer(
 
 ParamsOption = Annotated[Path, typer.Option("--params", "-p", help="The params file to read.")]
 DemosOption = Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")]
+SuiteOption = Annotated[
+    str | None,
+    typer.Option(help="A suite of `sweep.suites` [default: its first]; dvc.yaml gives each."),
+]
 MetricsOption = Annotated[Path | None, typer.Option(help="Where to write the run's metrics JSON.")]
 ProgressOption = Annotated[bool, typer.Option(help="Show a progress bar.")]
 
@@ -120,9 +124,8 @@ def encode(
         str, typer.Option(help="A name under `encoders:` or `pretrain:` in the params file.")
     ],
     params: ParamsOption = Path("params.yaml"),
-    demos: Annotated[
-        Path | None, typer.Option(help="Demo store [default: data/demos/<encode.suite>].")
-    ] = None,
+    suite: SuiteOption = None,
+    demos: DemosOption = None,
     out: Annotated[
         Path | None,
         typer.Option(help="Feature store [default: data/features/<suite>/<encoder>.zarr]."),
@@ -139,7 +142,7 @@ def encode(
     from pipeline.features.encode import encode_store
     from pipeline.zoo import build_encoder
 
-    cfg = load_params(params)
+    cfg = load_params(params).for_suite(suite)
     family, options = cfg.encoder_options(encoder)
     suite = cfg.encode.suite
     store = DemoStore(demos or Path("data/demos") / suite)
@@ -165,6 +168,7 @@ def train(
     encoder: Annotated[str, typer.Option(help="An encoder of `sweep.encoders`, or `blind`.")],
     seed: Annotated[int, typer.Option(help="Training seed (one of `sweep.seeds`).")] = 0,
     params: ParamsOption = Path("params.yaml"),
+    suite: SuiteOption = None,
     demos: DemosOption = None,
     features: Annotated[
         Path | None,
@@ -186,7 +190,7 @@ def train(
     from pipeline.policies.fit import fit_policy
     from pipeline.scale.distributed import check_world, init_from_env, relaunch, under_torchrun
 
-    cfg = load_params(params)
+    cfg = load_params(params).for_suite(suite)
     if cfg.train.launcher == "torchrun" and not under_torchrun():
         check_world(cfg.train.nproc, cfg.train.batch_size)
         raise typer.Exit(relaunch(cfg.train.nproc, sys.argv))
@@ -207,6 +211,7 @@ def evaluate(
     ],
     seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
     params: ParamsOption = Path("params.yaml"),
+    suite: SuiteOption = None,
     demos: DemosOption = None,
     policy: Annotated[
         Path | None, typer.Option(help="Policy checkpoint folder [default: the train stage's].")
@@ -223,7 +228,7 @@ def evaluate(
     from pipeline.config import load_params
     from pipeline.eval.evaluate import evaluate as run_evaluation
 
-    cfg = load_params(params)
+    cfg = load_params(params).for_suite(suite)
     out = out or Path("data/eval") / cfg.evaluate.suite / encoder / str(seed)
     summary = run_evaluation(cfg, encoder, seed, out, demos, policy, overwrite, progress)
     for condition, entry in summary["conditions"].items():
@@ -263,31 +268,33 @@ def gallery(
 def report(
     params: ParamsOption = Path("params.yaml"),
     evals: Annotated[
-        Path | None, typer.Option(help="Evaluations [default: data/eval/<suite>].")
-    ] = None,
+        Path, typer.Option(help="Evaluations: one <suite>/<encoder>/<seed> folder per policy.")
+    ] = Path("data/eval"),
     out: Annotated[Path, typer.Option(help="Report folder.")] = Path("data/report"),
     slot_galleries: Annotated[
         Path, typer.Option(help="Folder searched for slot mask galleries (*/masks.png).")
     ] = Path("data/models/slots"),
     metrics: MetricsOption = None,
 ) -> None:
-    """Tables in the paper's layout, bar charts and galleries, as Markdown and offline HTML."""
+    """Tables in the paper's layout for every suite of `sweep.suites`, bar charts and galleries,
+    as Markdown and offline HTML."""
     from pipeline.config import load_params
     from pipeline.envs.base import RenderSettings
     from pipeline.report.build import build_report
     from pipeline.report.gallery import condition_gallery
 
     cfg = load_params(params)
-    suite = cfg.evaluate.suite
-    render = cfg.render[suite]
     out.mkdir(parents=True, exist_ok=True)
-    camera = render.cameras[0]
-    settings = RenderSettings((camera,), 128, 128, "fast")
-    gallery = condition_gallery(render.tasks, cfg.evaluate.conditions, settings, camera,
-                                out / "conditions.png", suite=suite)  # fmt: skip
-    images = [gallery, *sorted(slot_galleries.glob("*/masks.png"))]
-    result = build_report(evals or Path("data/eval") / suite, out, images, f"manirep: {suite}",
-                          suite, cfg.report)  # fmt: skip
+    galleries = []
+    for suite in cfg.sweep.suites:
+        render, conditions = cfg.render[suite], cfg.for_suite(suite).evaluate.conditions
+        settings = RenderSettings((render.cameras[0],), 128, 128, "fast")
+        picture = out / f"{suite}-conditions.png"
+        galleries.append(condition_gallery(render.tasks, conditions, settings, render.cameras[0],
+                                           picture, suite=suite))  # fmt: skip
+    images = [*galleries, *sorted(slot_galleries.glob("*/masks.png"))]
+    title = "manirep: " + ", ".join(cfg.sweep.suites)
+    result = build_report({s: evals / s for s in cfg.sweep.suites}, out, images, title, cfg.report)
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
 
@@ -434,7 +441,9 @@ def pretrain(
     name: Annotated[str, typer.Option(help="A section under `pretrain:` in the params file.")],
     params: ParamsOption = Path("params.yaml"),
     demos: Annotated[
-        Path | None, typer.Option(help="Demo store used when the section lists no sources.")
+        Path | None,
+        typer.Option(help="Demo store used when the section lists no sources "
+                     "[default: data/demos/<pretrain.<name>.suite>]."),
     ] = None,
     out: Annotated[
         Path | None, typer.Option(help="Checkpoint folder [default: data/models/slots/<name>].")
@@ -458,6 +467,11 @@ def pretrain(
         check_world(cfg.nproc, cfg.batch_size)
         raise typer.Exit(relaunch(cfg.nproc, sys.argv))
     dist = init_from_env()
+    if demos is None and not cfg.sources:
+        if not cfg.suite:
+            raise InputError(f"pretrain.{name} has no `sources` and no `suite`: set one, or "
+                             "pass --demos")  # fmt: skip
+        demos = Path("data/demos") / cfg.suite
     result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress, dist)
     if not dist.main:
         return

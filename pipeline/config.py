@@ -117,7 +117,7 @@ class EncodeConfig:
     """The encode stage: which demo store, batch size and threads."""
 
     suite: str = "metaworld"
-    """Suite whose demo store (data/demos/<suite>) is encoded."""
+    """Suite whose demo store (data/demos/<suite>) is encoded; set by `--suite`, not a key."""
     batch_size: int = 32
     """Frames per forward pass."""
     threads: int = 0
@@ -146,7 +146,8 @@ class EvalConfig:
     """The evaluate stage: live rollouts per task and condition, seeds apart from the demos'."""
 
     suite: str = "metaworld"
-    """Suite whose demo store (cameras, size, quality) and tasks are evaluated."""
+    """Suite whose demo store (cameras, size, quality) and tasks are evaluated; set by `--suite`,
+    not a key."""
     conditions: tuple[str, ...] = DEFAULT_CONDITIONS
     """Visual conditions (`manirep conditions`); `id` is in distribution."""
     episodes_per_task: int = 10
@@ -174,6 +175,9 @@ class EvalConfig:
     rollouts is run whole (envs, encoder, policy) by one of `workers` Ray actors."""
     ray_address: str = ""
     """Ray cluster to join; '' uses `RAY_ADDRESS`, else starts a local one."""
+    per_suite: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    """Settings that differ in one suite, e.g. `libero: {horizon: 300}`: any key of this section
+    but `per_suite`."""
 
     def __post_init__(self) -> None:
         check_positive(self, ("episodes_per_task", "horizon", "envs"))
@@ -187,12 +191,28 @@ class EvalConfig:
             raise InputError(
                 f"conditions must be non-empty and not repeat: {list(self.conditions)}"
             )
+        for suite in self.per_suite:
+            self.in_suite(suite)  # a wrong key or value fails at load, naming the suite
+
+    def in_suite(self, suite: str) -> EvalConfig:
+        """This section with `per_suite.<suite>` applied (unchanged for a suite not listed)."""
+        override = self.per_suite.get(suite, {})
+        if "per_suite" in override or "suite" in override:
+            raise InputError(f"evaluate.per_suite.{suite} may not set {sorted(override)}")
+        if not override:
+            return self
+        base = {k: v for k, v in to_mapping(self).items() if k != "per_suite"}
+        return from_mapping(EvalConfig, base | override, where=f"evaluate.per_suite.{suite}")
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """Which policies the pipeline trains and evaluates: encoders x seeds (DVC matrix stages)."""
+    """Which policies the pipeline trains and evaluates: suites x encoders x seeds (DVC matrix
+    stages)."""
 
+    suites: tuple[str, ...] = ("metaworld",)
+    """Suites (each with a `render.<suite>` section) whose demos are encoded, trained on and
+    evaluated; every stage but render takes one with `--suite`."""
     encoders: tuple[str, ...] = ()
     """Encoders (names under `encoders:`) to train policies on."""
     seeds: tuple[int, ...] = (0,)
@@ -205,6 +225,8 @@ class SweepConfig:
             )
         if not self.seeds:
             raise InputError("seeds must name at least one seed")
+        if not self.suites or len(set(self.suites)) != len(self.suites):
+            raise InputError(f"suites must be non-empty and not repeat: {list(self.suites)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,6 +287,35 @@ class Params:
                 f"nor under `pretrain:` ({sorted(self.pretrain)})"
             )
 
+        unnamed = sorted(name for name, c in self.pretrain.items() if not c.suite)
+        if unnamed:
+            raise InputError(
+                f"pretrain {unnamed}: name the suite whose demos train each slot model, "
+                f"e.g. `suite: {self.sweep.suites[0]}` (one of {sorted(self.render)})"
+            )
+        wanted = [*self.sweep.suites, *(c.suite for c in self.pretrain.values())]
+        missing = sorted({s for s in wanted if s not in self.render})
+        if missing:
+            raise InputError(
+                f"suites {missing} (sweep.suites, pretrain.<name>.suite) have no render section; "
+                f"render has {sorted(self.render)}"
+            )
+
+    def for_suite(self, suite: str | None = None) -> Params:
+        """These params as one suite's stages see them: `suite` (default: the first of
+        `sweep.suites`) set in encode, train and evaluate, with `evaluate.per_suite.<suite>`
+        applied. A suite outside `sweep.suites` is an error naming them."""
+        suite = suite or self.sweep.suites[0]
+        if suite not in self.sweep.suites:
+            raise InputError(f"suite {suite!r} is not in sweep.suites {list(self.sweep.suites)}")
+        evaluate = self.evaluate.in_suite(suite)
+        return dataclasses.replace(
+            self,
+            encode=dataclasses.replace(self.encode, suite=suite),
+            train=dataclasses.replace(self.train, suite=suite),
+            evaluate=dataclasses.replace(evaluate, suite=suite),
+        )
+
     def encoder_options(self, name: str) -> tuple[str, EncoderOptions]:
         """The registered encoder and its options for `name`: an entry of `encoders:`, or a slot
         model of `pretrain:` read from its checkpoint folder data/models/slots/<name>."""
@@ -279,9 +330,19 @@ class Params:
         )
 
 
+SUITE_SECTIONS = ("encode", "train", "evaluate")
+
+
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml`."""
-    return from_mapping(Params, read_yaml(path), where=str(path))
+    data = read_yaml(path)
+    for section in SUITE_SECTIONS:
+        if isinstance(data.get(section), dict) and "suite" in data[section]:
+            raise ConfigError(
+                f"{path}: {section}.suite is not a key: list the suites under `sweep.suites` "
+                "(every stage takes one with --suite)"
+            )
+    return from_mapping(Params, data, where=str(path))
 
 
 def pretrain_section(params: str | Path, name: str) -> PretrainConfig:

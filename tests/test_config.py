@@ -17,7 +17,7 @@ from pipeline.config import (
 from tests.conftest import REPO
 
 
-@pytest.mark.parametrize("name", ["tiny", "paper"])
+@pytest.mark.parametrize("name", ["tiny", "paper", "libero"])
 def test_packaged_profiles_load(name):
     from pipeline.profiles import profile_path
 
@@ -90,7 +90,7 @@ def test_sections_are_frozen():
 
 def test_train_section_stays_flat_with_the_keys_of_params_yaml():
     keys = set(yaml.safe_load((REPO / "params.yaml").read_text())["train"])
-    assert {f.name for f in dataclasses.fields(TrainConfig)} == keys
+    assert {f.name for f in dataclasses.fields(TrainConfig)} - {"suite"} == keys  # suite: --suite
 
 
 def test_train_section_hands_its_fields_to_the_policy_and_the_trainer():

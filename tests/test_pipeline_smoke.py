@@ -76,19 +76,19 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'render@metaworld'" in first
     assert (repo / "data/demos/metaworld/zarr.json").is_file()
     assert (repo / "data/previews/metaworld/button-press.png").is_file()
-    assert "Running stage 'encode@efficientnet_lite0'" in first
+    assert "Running stage 'encode@metaworld-efficientnet_lite0'" in first
     assert (repo / "data/features/metaworld/efficientnet_lite0.zarr/zarr.json").is_file()
-    assert "Running stage 'train@efficientnet_lite0-0'" in first
-    assert "Running stage 'train_blind@0'" in first
+    assert "Running stage 'train@metaworld-efficientnet_lite0-0'" in first
+    assert "Running stage 'train_blind@metaworld-0'" in first
     assert (
         repo / "data/models/policy/metaworld/efficientnet_lite0/0/policy/model.safetensors"
     ).is_file()
-    assert "Running stage 'evaluate@efficientnet_lite0-0'" in first
-    assert "Running stage 'evaluate_blind@0'" in first
+    assert "Running stage 'evaluate@metaworld-efficientnet_lite0-0'" in first
+    assert "Running stage 'evaluate_blind@metaworld-0'" in first
     assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
     assert "Running stage 'pretrain@dinosaur'" in first
-    assert "Running stage 'encode_slots@dinosaur'" in first
-    assert "Running stage 'evaluate@dinosaur-0'" in first
+    assert "Running stage 'encode_slots@metaworld-dinosaur'" in first
+    assert "Running stage 'evaluate@metaworld-dinosaur-0'" in first
     assert "Running stage 'report'" in first
     assert (repo / "data/report/report.html").is_file()
 
@@ -117,17 +117,17 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "render.metaworld.demos_per_task" in run(dvc + ["params", "diff"], repo)
     third = run(dvc + ["repro"], repo)
     assert "Running stage 'render@metaworld'" in third
-    assert "Running stage 'encode@efficientnet_lite0'" in third
+    assert "Running stage 'encode@metaworld-efficientnet_lite0'" in third
 
     changed["encoders"]["efficientnet_lite0"]["dtype"] = "bfloat16"
     (repo / "params.yaml").write_text(yaml.safe_dump(changed))
     fourth = run(dvc + ["repro"], repo)
-    assert "Running stage 'encode@efficientnet_lite0'" in fourth
+    assert "Running stage 'encode@metaworld-efficientnet_lite0'" in fourth
     assert "Running stage 'render@metaworld'" not in fourth, "an encoder option must not rerender"
-    assert "Running stage 'train@efficientnet_lite0-0'" in fourth
-    assert "Running stage 'train_blind@0'" not in fourth, "an encoder option must not retrain blind"
+    assert "Running stage 'train@metaworld-efficientnet_lite0-0'" in fourth
+    assert "Running stage 'train_blind@metaworld-0'" not in fourth, "an encoder option must not retrain blind"
     assert "Running stage 'pretrain@dinosaur'" not in fourth
-    assert "Running stage 'train@dinosaur-0'" not in fourth, (
+    assert "Running stage 'train@metaworld-dinosaur-0'" not in fourth, (
         "another encoder's chain must not rerun"
     )
 
@@ -143,8 +143,8 @@ def check_scaled_out_repro(repo: Path, dvc: list[str], params: dict) -> None:
     scaled["train"].update(launcher="torchrun", nproc=2, threads=1)
     (repo / "params.yaml").write_text(yaml.safe_dump(scaled))
     fifth = run(dvc + ["repro"], repo)
-    for stage in ("encode@efficientnet_lite0", "train@efficientnet_lite0-0", "train_blind@0",
-                  "evaluate@efficientnet_lite0-0", "evaluate@dinosaur-0", "report"):  # fmt: skip
+    for stage in ("encode@metaworld-efficientnet_lite0", "train@metaworld-efficientnet_lite0-0", "train_blind@metaworld-0",
+                  "evaluate@metaworld-efficientnet_lite0-0", "evaluate@metaworld-dinosaur-0", "report"):  # fmt: skip
         assert f"Running stage '{stage}'" in fifth
     train = json.loads((repo / "data/metrics/train/metaworld/efficientnet_lite0/0.json").read_text())
     assert train["processes"] == 2
@@ -189,7 +189,7 @@ def check_queued_sweep(repo: Path, dvc: list[str]) -> None:
     assert status.count("Success") == 2, status
     logs = run(dvc + ["queue", "logs", "eval-8"], repo)
     assert (
-        "Running stage 'evaluate@efficientnet_lite0-0'" in logs and "Running stage 'report'" in logs
+        "Running stage 'evaluate@metaworld-efficientnet_lite0-0'" in logs and "Running stage 'report'" in logs
     )
     assert "Running stage 'train@" not in logs and "Running stage 'render@" not in logs
     shown = json.loads(run(dvc + ["exp", "show", "--json"], repo))
@@ -204,6 +204,6 @@ def check_stage_deps(repo: Path, trace: Path) -> None:
     gaps = missing_deps(runs, stages)
     assert not gaps, "dvc.yaml misses what these stages used:\n" + format_gaps(gaps)
     # The check fails when a module a stage really imports is dropped from its deps.
-    train = stages["train@efficientnet_lite0-0"]
+    train = stages["train@metaworld-efficientnet_lite0-0"]
     train["deps"] = [d for d in train["deps"] if d != "pipeline/storage.py"]
-    assert "pipeline/storage.py" in missing_deps(runs, stages)["train@efficientnet_lite0-0"]
+    assert "pipeline/storage.py" in missing_deps(runs, stages)["train@metaworld-efficientnet_lite0-0"]

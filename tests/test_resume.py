@@ -37,20 +37,20 @@ PARAMS = {
         }
     },
     "encoders": {"efficientnet_lite0": {"image_size": 96}},
-    "encode": {"suite": "metaworld", "batch_size": 8, "threads": 1},
-    "sweep": {"encoders": ["efficientnet_lite0"], "seeds": [0]},
+    "encode": {"batch_size": 8, "threads": 1},
+    "sweep": {"suites": ["metaworld"], "encoders": ["efficientnet_lite0"], "seeds": [0]},
     "train": {
-        "suite": "metaworld", "steps": 400, "batch_size": 8, "width": 32, "layers": 1,
+        "steps": 400, "batch_size": 8, "width": 32, "layers": 1,
         "heads": 2, "head_hidden": 32, "history": 2, "chunk": 4, "eval_every": 50,
         "checkpoint_every": 50, "val_fraction": 0.0, "threads": 1,
     },
     "evaluate": {
-        "suite": "metaworld", "conditions": ["id", "textures"], "episodes_per_task": 2,
+        "conditions": ["id", "textures"], "episodes_per_task": 2,
         "horizon": 20, "envs": 1, "workers": 0, "videos_per_condition": 1, "check_frames": 0,
     },
     "pretrain": {
         "dinosaur": {
-            "model": "dinosaur", "image_size": 64, "n_slots": 4, "target_norm": "patch",
+            "model": "dinosaur", "suite": "metaworld", "image_size": 64, "n_slots": 4, "target_norm": "patch",
             "slot_dim": 32, "feature_dim": 32, "decoder_hidden": 32, "steps": 150,
             "batch_size": 4, "warmup_steps": 1, "eval_frames": 8, "log_every": 5,
             "score_every": 10, "checkpoint_every": 20, "crop_views": 1, "threads": 1,

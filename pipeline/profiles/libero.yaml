@@ -35,15 +35,15 @@ encoders:
     image_size: 160
 
 encode:
-  suite: libero
   batch_size: 32
   threads: 0
   backend: local    # ray: episodes over `workers` Ray actors (docs/scale-out.md)
   workers: 2
   ray_address: ""   # "" uses RAY_ADDRESS, else a local cluster
 
-# The policies trained and evaluated: encoders x seeds, plus the blind baseline for each seed.
+# The policies trained and evaluated: suites x encoders x seeds, plus the blind baseline per suite and seed.
 sweep:
+  suites: [libero]   # one render.<suite> section each
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
 
@@ -52,6 +52,7 @@ sweep:
 pretrain:
   dinosaur:
     model: dinosaur
+    suite: libero             # trained on the LIBERO demos
     image_size: 160
     n_slots: 8
     target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
@@ -66,6 +67,7 @@ pretrain:
     score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
   videosaur:
     model: videosaur
+    suite: libero
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
@@ -87,7 +89,6 @@ pretrain:
     score_every: 400
 
 train:
-  suite: libero
   history: 2
   chunk: 10
   width: 192
@@ -109,7 +110,6 @@ train:
   nproc: 1
 
 evaluate:
-  suite: libero
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 10
   horizon: 300
@@ -122,6 +122,7 @@ evaluate:
   threads: 0
   backend: local    # ray: whole waves over `workers` Ray actors (docs/scale-out.md)
   ray_address: ""
+  per_suite: {}     # keys that differ in one suite of sweep.suites, e.g. {libero: {horizon: 300}}
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:

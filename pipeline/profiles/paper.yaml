@@ -27,13 +27,13 @@ encoders:
   vc1_base: {dtype: bfloat16}
   theia_base_cdiv: {dtype: bfloat16}
 encode:
-  suite: metaworld
   batch_size: 64
   threads: 0
   # On a GPU cluster (docs/scale-out.md): backend: ray, workers: <GPUs>, ray_address: <head:port>;
   # likewise evaluate.backend / evaluate.workers, and train.launcher: torchrun with train.nproc.
   backend: local
 sweep:
+  suites: [metaworld]   # one render.<suite> section each
   encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
              dinosaur_star, videosaur_star]
   seeds: [0, 1, 2]
@@ -49,6 +49,7 @@ sweep:
 pretrain:
   dinosaur_star:
     model: dinosaur
+    suite: metaworld          # trained on this suite's demos
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     target_norm: none            # and group and reconstruct its raw features
@@ -73,6 +74,7 @@ pretrain:
     score_every: 5000
   videosaur_star:
     model: videosaur
+    suite: metaworld          # trained on this suite's demos
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     target_norm: none            # and group and reconstruct its raw features
@@ -111,7 +113,6 @@ pretrain:
     log_every: 500
     score_every: 5000
 train:
-  suite: metaworld
   history: 4
   chunk: 10
   width: 256
@@ -130,7 +131,6 @@ train:
   text_model: all-MiniLM-L6-v2
   threads: 0
 evaluate:
-  suite: metaworld
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 50
   horizon: 500
@@ -140,5 +140,6 @@ evaluate:
   seed: 0
   aggregate: true
   check_frames: 4
+  per_suite: {}
 # paired differences against the global DINOv2 vector
 report: {reference: dinov2_vitb14}

@@ -9,10 +9,9 @@ render:
     shard_frames: 64
 encoders:
   efficientnet_lite0: {image_size: 32}
-encode: {suite: metaworld, batch_size: 16}
-sweep: {encoders: [efficientnet_lite0, dinosaur], seeds: [0]}
+encode: {batch_size: 16}
+sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0]}
 train:
-  suite: metaworld
   steps: 5
   batch_size: 8
   width: 32
@@ -25,7 +24,6 @@ train:
   checkpoint_every: 5
   val_fraction: 0.0
 evaluate:
-  suite: metaworld
   conditions: [id]
   episodes_per_task: 1
   horizon: 10
@@ -36,6 +34,7 @@ evaluate:
 pretrain:
   dinosaur:
     model: dinosaur
+    suite: metaworld          # trained on this suite's demos
     image_size: 64
     n_slots: 4
     target_norm: patch

@@ -1,9 +1,10 @@
 """The report: Markdown and a self-contained HTML page (images inlined, renders offline).
 
-Sections: generalization (Distractors / Textures / Lighting / Overall / ID), the difference of each
-encoder against a reference on paired episodes, success per task in distribution, bar charts
-(whiskers: bootstrap intervals over episodes and seeds), the condition gallery,
-the slot mask galleries, rollout videos.
+Sections: in-distribution success per environment (one column per suite), then for each suite:
+generalization (Distractors / Textures / Lighting / Overall / ID), the difference of each encoder
+against a reference on paired episodes, success per task in distribution; then bar charts
+(whiskers: bootstrap intervals over episodes and seeds), the condition galleries, the slot mask
+galleries, rollout videos.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from pipeline.report.paired import (
 from pipeline.report.plots import bar_chart, difference_chart
 from pipeline.report.tables import (
     COLUMNS,
+    SUITE_TITLES,
     environment_table,
     generalization_table,
     load_summaries,
@@ -79,82 +81,119 @@ def _intervals(
     return columns, tasks
 
 
-def build_report(
-    eval_root: Path,
-    out: Path,
-    images: list[Path],
-    title: str,
-    suite: str = "metaworld",
-    settings: ReportConfig | None = None,
-) -> dict[str, Any]:
-    """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns
-    metrics. `settings` (default `ReportConfig()`) names the reference and the intervals' level."""
-    settings = settings or ReportConfig()
-    summaries = load_summaries(eval_root)
-    if not summaries:
-        raise MissingInputError(
-            f"no evaluation summaries under {eval_root}; run the evaluate stages"
-        )
-    out.mkdir(parents=True, exist_ok=True)
-    general = generalization_table(summaries)
-    tasks = per_task_table(summaries)
-    environments = environment_table({suite: general})
-    env_columns = list(next(iter(environments.values()), {}))
+def _suite_section(
+    suite: str, root: Path, out: Path, settings: ReportConfig
+) -> tuple[list[str], list[str], list[Path], dict[str, Any]]:
+    """One suite's part of the report: Markdown lines, HTML parts, charts and metrics."""
+    summaries = load_summaries(root)
+    name = SUITE_TITLES.get(suite, suite)
+    general, tasks = generalization_table(summaries), per_task_table(summaries)
     task_names = sorted({t for row in tasks.values() for t in row})
     columns = [c for c in COLUMNS if any(c in row for row in general.values())]
-    episodes = load_episodes(eval_root)
+    episodes = load_episodes(root)
     column_ci, task_ci = _intervals(episodes, settings)
     level, ref = settings.confidence, settings.reference
     charts = [
-        bar_chart(general, columns, out / "generalization.png", "Success under visual shifts",
-                  column_ci, level),
-        bar_chart(tasks, task_names, out / "per_task.png", "In-distribution success per task",
-                  task_ci, level),
+        bar_chart(general, columns, out / f"{suite}-generalization.png",
+                  f"{name}: success under visual shifts", column_ci, level),
+        bar_chart(tasks, task_names, out / f"{suite}-per_task.png",
+                  f"{name}: in-distribution success per task", task_ci, level),
     ]  # fmt: skip
     paired = compare_to_reference(episodes, ref, level, settings.resamples)
-    heading = f"Difference vs {ref} on paired episodes ({level:.0%} paired bootstrap interval)"
+    heading = (f"{name}: difference vs {ref} on paired episodes "
+               f"({level:.0%} paired bootstrap interval)")  # fmt: skip
     if paired is None:
-        note = f"No episodes of the reference encoder {ref} under {eval_root}: no comparison."
+        note = f"No episodes of the reference encoder {ref} under {root}: no comparison."
         paired_md, paired_html = [note], [f"<p>{html.escape(note)}</p>"]
     else:
         note = (f"Encoder minus {ref} success [interval]; P = P(encoder > {ref}) + 0.5 P(tie) over "
                 "paired episodes (same task, condition, rollout seed, policy seed); bold: the "
                 "interval excludes 0.")  # fmt: skip
         table_md = difference_markdown(paired, columns)
-        charts.append(difference_chart(paired, columns, out / "difference.png", ref, level))
+        chart = out / f"{suite}-difference.png"
+        charts.append(difference_chart(paired, columns, chart, ref, level))
         paired_md = [note, "", table_md]
         paired_html = [f"<p>{html.escape(note)}</p>", _md_to_html_table(table_md)]
+    general_title = f"{name}: generalization (mean ± std over seeds)"
+    tasks_title = f"{name}: in-distribution success per task"
+    md = ["", f"## {general_title}", "", markdown(general, columns), "", f"## {heading}", "",
+          *paired_md, "", f"## {tasks_title}", "", markdown(tasks, task_names), ""]  # fmt: skip
+    body = [
+        f"<h2>{html.escape(general_title)}</h2>",
+        _md_to_html_table(markdown(general, columns)),
+        f"<h2>{html.escape(heading)}</h2>",
+        *paired_html,
+        f"<h2>{html.escape(tasks_title)}</h2>",
+        _md_to_html_table(markdown(tasks, task_names)),
+    ]
+    metrics: dict[str, Any] = {
+        encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()
+    }
+    metrics["difference_vs_reference"] = {"reference": ref, "confidence": level} | (
+        {"skipped": "no episodes of the reference"} if paired is None
+        else {"encoders": comparison_metrics(paired)}
+    )  # fmt: skip
+    return md, body, charts, metrics
+
+
+def _copy_images(images: list[Path], out: Path) -> list[Path]:
+    """Copies of the existing `images` in `out`; same-named ones get their folder's name first."""
     kept = []
     for image in (i for i in images if i.is_file()):
         same_name = sum(i.name == image.name for i in images) > 1
         kept.append(out / (f"{image.parent.name}-{image.name}" if same_name else image.name))
         if image.resolve() != kept[-1].resolve():
             shutil.copyfile(image, kept[-1])
-    videos = [Path(os.path.relpath(v, out)) for v in sorted(eval_root.glob("*/*/videos/*.mp4"))]
-    seeds = sorted({len(runs) for runs in summaries.values()})
-    id_episodes = {
-        r["encoder"]: r["conditions"].get("id", {}).get("episodes")
-        for runs in summaries.values()
-        for r in runs[:1]
-    }
-    header = (f"{date.today().isoformat()}, {_machine()}; {seeds[-1]} seed(s) per encoder, "
-              f"{max(v or 0 for v in id_episodes.values())} in-distribution episodes per seed")  # fmt: skip
-    md = [f"# {title}", "", header, "", "## Success per environment, in distribution (mean ± std over seeds)",
-          "", markdown(environments, env_columns), "", "## Generalization (mean ± std over seeds)", "",
-          markdown(general, columns), "", f"## {heading}", "", *paired_md, "",
-          "## In-distribution success per task", "",
-          markdown(tasks, task_names), ""]  # fmt: skip
+    return kept
+
+
+def build_report(
+    evals: dict[str, Path],
+    out: Path,
+    images: list[Path],
+    title: str,
+    settings: ReportConfig | None = None,
+) -> dict[str, Any]:
+    """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns
+    metrics per suite. `evals` maps each suite to its `<encoder>/<seed>/summary.json` folder;
+    `settings` (default `ReportConfig()`) names the reference and the intervals' level."""
+    settings = settings or ReportConfig()
+    summaries = {suite: load_summaries(root) for suite, root in evals.items()}
+    empty = [str(root) for suite, root in evals.items() if not summaries[suite]]
+    if empty or not evals:
+        raise MissingInputError(
+            f"no evaluation summaries under {empty or '(no suite)'}; run the evaluate stages"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    environments = environment_table(
+        {suite: generalization_table(found) for suite, found in summaries.items()}
+    )
+    env_columns = list(dict.fromkeys(c for row in environments.values() for c in row))
+    md_parts, html_parts, charts, metrics = [], [], [], {}
+    for suite, root in evals.items():
+        md, body, suite_charts, metrics[suite] = _suite_section(suite, root, out, settings)
+        md_parts += md
+        html_parts += body
+        charts += suite_charts
+    kept = _copy_images(images, out)
+    videos = [Path(os.path.relpath(v, out)) for root in evals.values()
+              for v in sorted(root.glob("*/*/videos/*.mp4"))]  # fmt: skip
+    runs = [r for found in summaries.values() for rows in found.values() for r in rows]
+    seeds = max(len(rows) for found in summaries.values() for rows in found.values())
+    id_episodes = max(r["conditions"].get("id", {}).get("episodes") or 0 for r in runs)
+    header = (f"{date.today().isoformat()}, {_machine()}; {seeds} seed(s) per encoder, "
+              f"up to {id_episodes} in-distribution episodes per seed and suite")  # fmt: skip
+    env_title = "Success per environment, in distribution (mean ± std over seeds)"
+    md = [f"# {title}", "", header, "", f"## {env_title}", "",
+          markdown(environments, env_columns), *md_parts]  # fmt: skip
     md += [f"![{p.stem}]({p.name})" for p in charts + kept]
     md += ["", "## Rollout videos", ""] + [
-        f"- [{v.parent.parent.parent.name}/{v.parent.parent.name}/{v.name}]({v})" for v in videos
+        f"- [{'/'.join(v.parts[-5:-2])}/{v.name}]({v})" for v in videos
     ]
     (out / "report.md").write_text("\n".join(md) + "\n")
+    env_table = _md_to_html_table(markdown(environments, env_columns))
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(header)}</p>",
-            "<h2>Success per environment, in distribution (mean ± std over seeds)</h2>",
-            _md_to_html_table(markdown(environments, env_columns)),
-            "<h2>Generalization (mean ± std over seeds)</h2>", _md_to_html_table(markdown(general, columns)),
-            f"<h2>{html.escape(heading)}</h2>", *paired_html,
-            "<h2>In-distribution success per task</h2>", _md_to_html_table(markdown(tasks, task_names))]  # fmt: skip
+            f"<h2>{html.escape(env_title)}</h2>", env_table, *html_parts]  # fmt: skip
     body += [f"<h3>{html.escape(p.stem)}</h3>{_inline_png(p)}" for p in charts + kept]
     body += (
         ["<h2>Rollout videos</h2><ul>"]
@@ -164,12 +203,5 @@ def build_report(
     style = "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}"
     (out / "report.html").write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
                                      f"<style>{style}</style></head><body>{''.join(body)}</body></html>")  # fmt: skip
-    metrics: dict[str, Any] = {
-        encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()
-    }
-    metrics["difference_vs_reference"] = {"reference": ref, "confidence": level} | (
-        {"skipped": "no episodes of the reference"} if paired is None
-        else {"encoders": comparison_metrics(paired)}
-    )  # fmt: skip
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

@@ -198,6 +198,9 @@ class PretrainConfig(SlotArch):
     as DINOSAUR and VIDEOSAUR do (official: false). Lite0 has no such norm."""
     sources: tuple[SourceConfig, ...] = ()
     """Training mixture; empty means the demo store given on the command line (--demos)."""
+    suite: str = ""
+    """With no `sources`: the suite whose demo store (data/demos/<suite>) the pretrain stage
+    trains on; params.yaml must name it (dvc.yaml's pretrain stage depends on that store)."""
     holdout_fraction: float = 0.2
     """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
     eval_frames: int = 96

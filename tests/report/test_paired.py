@@ -114,20 +114,21 @@ def test_report_builds_the_difference_table(tmp_path):
         write_eval(root, "global", seed, rows("global", lambda t, c, s, i: i < 3, seeds=(seed,)))
         write_eval(root, "slots", seed, rows("slots", lambda t, c, s, i: i < 9, seeds=(seed,)))
     settings = ReportConfig(reference="global", resamples=200)
-    metrics = build_report(root, tmp_path / "report", [], "test", settings=settings)
-    slots = metrics["difference_vs_reference"]["encoders"]["slots"]
+    metrics = build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    slots = metrics["metaworld"]["difference_vs_reference"]["encoders"]["slots"]
     assert slots["ID"]["difference"] == pytest.approx(0.6) and slots["ID"]["lo"] > 0
     assert slots["ID"]["p_improvement"] == pytest.approx(0.8)
     md = (tmp_path / "report" / "report.md").read_text()
-    assert "## Difference vs global on paired episodes" in md
+    assert "## MetaWorld: difference vs global on paired episodes" in md
     assert "| slots | **+0.60 [" in md and "P=0.80**" in md
-    assert "## Generalization (mean ± std over seeds)" in md  # the paper's table stays
-    assert "![difference](difference.png)" in md
-    assert (tmp_path / "report" / "generalization.png").is_file()
+    assert "## MetaWorld: generalization (mean ± std over seeds)" in md  # the paper's table stays
+    assert "![metaworld-difference](metaworld-difference.png)" in md
+    assert (tmp_path / "report" / "metaworld-generalization.png").is_file()
     html = (tmp_path / "report" / "report.html").read_text()
     assert "<b>+0.60 [" in html
-    skipped = build_report(root, tmp_path / "r2", [], "test", settings=ReportConfig("blind"))
-    assert skipped["difference_vs_reference"]["skipped"]
+    skipped = build_report({"metaworld": root}, tmp_path / "r2", [], "test",
+                           settings=ReportConfig("blind"))  # fmt: skip
+    assert skipped["metaworld"]["difference_vs_reference"]["skipped"]
     assert (
         "No episodes of the reference encoder blind" in (tmp_path / "r2" / "report.md").read_text()
     )

@@ -64,8 +64,8 @@ def test_report_files(tmp_path):
         galleries.append(tmp_path / "slots" / model / "masks.png")
         some_bytes = (tmp_path / "eval" / "global" / "0" / "summary.json").read_bytes()
         galleries[-1].write_bytes(some_bytes)
-    metrics = build_report(root, tmp_path / "report", galleries, "test")
-    assert metrics["global"]["ID"] == pytest.approx(0.95)
+    metrics = build_report({"metaworld": root}, tmp_path / "report", galleries, "test")
+    assert metrics["metaworld"]["global"]["ID"] == pytest.approx(0.95)
     html = (tmp_path / "report" / "report.html").read_text()
     assert "data:image/png;base64," in html and "<table>" in html and "://" not in html
     md = (tmp_path / "report" / "report.md").read_text()
@@ -76,4 +76,34 @@ def test_report_files(tmp_path):
 
 def test_no_evaluations_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="run the evaluate stages"):
-        build_report(tmp_path, tmp_path / "r", [], "x")
+        build_report({"metaworld": tmp_path}, tmp_path / "r", [], "x")
+
+
+def test_one_report_covers_every_suite(tmp_path):
+    values = {"metaworld": {"global": 1.0, "blind": 0.5}, "libero": {"global": 0.6, "blind": 0.4}}
+    roots = {}
+    for suite, by_encoder in values.items():
+        roots[suite] = tmp_path / "eval" / suite
+        for encoder, v in by_encoder.items():
+            folder = roots[suite] / encoder / "0"
+            folder.mkdir(parents=True)
+            (folder / "summary.json").write_text(json.dumps(summary(encoder, 0, v, v, v, v, v)))
+    metrics = build_report(roots, tmp_path / "report", [], "two suites")
+    assert metrics["libero"]["global"]["ID"] == pytest.approx(0.6)
+    assert metrics["metaworld"]["blind"]["Overall"] == pytest.approx(0.5)
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| encoder | MetaWorld | LIBERO-90 | Average |" in md
+    assert "| global | **1.00 ± 0.00** | **0.60 ± 0.00** | **0.80** |" in md
+    for title in ("MetaWorld", "LIBERO-90"):
+        assert f"## {title}: generalization" in md and f"## {title}: in-distribution" in md
+    assert (tmp_path / "report" / "libero-generalization.png").is_file()
+
+
+def test_a_suite_without_evaluations_is_named(tmp_path):
+    (tmp_path / "metaworld" / "global" / "0").mkdir(parents=True)
+    (tmp_path / "metaworld" / "global" / "0" / "summary.json").write_text(
+        json.dumps(summary("global", 0, 1, 1, 1, 1, 1))
+    )
+    roots = {"metaworld": tmp_path / "metaworld", "libero": tmp_path / "libero"}
+    with pytest.raises(FileNotFoundError, match="libero"):
+        build_report(roots, tmp_path / "r", [], "x")

@@ -1,0 +1,86 @@
+"""Several suites in one params file: `sweep.suites`, `--suite` and `evaluate.per_suite`."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from pipeline.config import ConfigError, Params, from_mapping, load_params
+from pipeline.errors import InputError
+
+RENDER = {"metaworld": {"tasks": ["button-press"]}, "libero": {"tasks": ["k3-turn-on-the-stove"]}}
+
+
+def params(**sections) -> Params:
+    return from_mapping(Params, {"render": RENDER, **sections})
+
+
+def test_each_suite_sets_the_stage_sections():
+    p = params(sweep={"suites": ["metaworld", "libero"]},
+               evaluate={"horizon": 200, "per_suite": {"libero": {"horizon": 300}}})  # fmt: skip
+    libero, metaworld = p.for_suite("libero"), p.for_suite()
+    assert (libero.encode.suite, libero.train.suite, libero.evaluate.suite) == ("libero",) * 3
+    assert libero.evaluate.horizon == 300 and metaworld.evaluate.horizon == 200
+    assert metaworld.evaluate.suite == "metaworld"  # the first of sweep.suites
+
+
+def test_a_suite_outside_the_sweep_is_refused():
+    with pytest.raises(InputError, match=r"'libero' is not in sweep.suites \['metaworld'\]"):
+        params(sweep={"suites": ["metaworld"]}).for_suite("libero")
+
+
+def test_a_swept_suite_needs_a_render_section():
+    expected = r"suites \['robocasa'\].*render has \['libero', 'metaworld'\]"
+    with pytest.raises(ConfigError, match=expected):
+        params(sweep={"suites": ["metaworld", "robocasa"]})
+
+
+@pytest.mark.parametrize(
+    "override,match",
+    [({"horizn": 3}, "horizn"), ({"horizon": 0}, "horizon must be positive"),
+     ({"suite": "metaworld"}, "may not set")],
+)  # fmt: skip
+def test_per_suite_overrides_are_checked_at_load(override, match):
+    with pytest.raises(ConfigError, match=match):
+        params(evaluate={"per_suite": {"libero": override}})
+
+
+def test_the_suite_is_not_a_section_key(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump({"render": RENDER, "encode": {"suite": "libero"}}))
+    expected = r"encode.suite is not a key: list the suites under `sweep.suites`"
+    with pytest.raises(ConfigError, match=expected):
+        load_params(path)
+
+
+def test_a_slot_model_names_its_suite():
+    with pytest.raises(ConfigError, match=r"pretrain \['slots'\]: name the suite"):
+        params(pretrain={"slots": {"model": "dinosaur"}})
+    model = params(pretrain={"slots": {"model": "dinosaur", "suite": "libero"}}).pretrain["slots"]
+    assert model.suite == "libero"
+
+
+def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
+    """`dvc stage list` on the repo's dvc.yaml with two suites: each stage per suite."""
+    import shutil
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    shutil.copy(REPO / "dvc.yaml", tmp_path / "dvc.yaml")
+    two = yaml.safe_load((REPO / "params.yaml").read_text())
+    two["render"]["libero"] = {"tasks": ["k3-turn-on-the-stove"]}
+    two["sweep"].update(suites=["metaworld", "libero"], encoders=["efficientnet_lite0"], seeds=[0])
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(two))
+    dvc = [sys.executable, "-m", "dvc"]
+    subprocess.run([*dvc, "init", "--no-scm", "-q"], cwd=tmp_path, check=True)
+    listed = subprocess.run([*dvc, "stage", "list", "--name-only"], cwd=tmp_path, check=True,
+                            capture_output=True, text=True).stdout.split()  # fmt: skip
+    for suite in ("metaworld", "libero"):
+        assert f"render@{suite}" in listed and f"encode@{suite}-efficientnet_lite0" in listed
+        assert f"train@{suite}-efficientnet_lite0-0" in listed
+        assert f"train_blind@{suite}-0" in listed
+        assert f"evaluate@{suite}-efficientnet_lite0-0" in listed
+        assert f"encode_slots@{suite}-dinosaur" in listed
+    assert "pretrain@dinosaur" in listed and "report" in listed
