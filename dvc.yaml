@@ -36,6 +36,42 @@ stages:
       metrics:
         - data/metrics/render/${key}.json
 
+  ingest:
+    foreach: ${ingest}   # one stage per section of `ingest:` (a suite under render: or ingest:, not both)
+    do:
+      cmd: >-
+        python stages/ingest.py ${key} --out data/demos/${key}
+        --previews data/previews/${key} --metrics data/metrics/ingest/${key}.json
+      deps:
+        - stages/ingest.py
+        - pipeline/demos
+        - pipeline/envs
+        - pipeline/__init__.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/encoders/__init__.py
+        - pipeline/encoders/base.py
+        - pipeline/errors.py
+        - pipeline/scale/__init__.py
+        - pipeline/scale/ray_cluster.py
+        - pipeline/integrity.py
+        - pipeline/mapping.py
+        - pipeline/policies/__init__.py
+        - pipeline/policies/config.py
+        - pipeline/registry.py
+        - pipeline/seeding.py
+        - pipeline/slots/__init__.py
+        - pipeline/slots/config.py
+        - pipeline/storage.py
+        - ${item.src}
+      params:
+        - ingest.${key}
+      outs:
+        - data/demos/${key}
+        - data/previews/${key}
+      metrics:
+        - data/metrics/ingest/${key}.json
+
   encode:
     matrix:
       suite: ${sweep.suites}
@@ -319,6 +355,7 @@ stages:
       - evaluate        # its conditions, per suite
       - sweep.suites
       - render
+      - ingest
       - report
     outs:
       - data/report

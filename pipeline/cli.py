@@ -279,6 +279,7 @@ def report(
     """Tables in the paper's layout for every suite of `sweep.suites`, bar charts and galleries,
     as Markdown and offline HTML."""
     from pipeline.config import load_params
+    from pipeline.envs import SUITES
     from pipeline.envs.base import RenderSettings
     from pipeline.report.build import build_report
     from pipeline.report.gallery import condition_gallery
@@ -287,10 +288,11 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     galleries = []
     for suite in cfg.sweep.suites:
-        render, conditions = cfg.render[suite], cfg.for_suite(suite).evaluate.conditions
-        settings = RenderSettings((render.cameras[0],), 128, 128, "fast")
+        source, conditions = cfg.demo_source(suite), cfg.for_suite(suite).evaluate.conditions
+        tasks = source.tasks or SUITES.get(suite).tasks()[:3]  # an ingest of every file: 3 shown
+        settings = RenderSettings((source.cameras[0],), 128, 128, "fast")
         picture = out / f"{suite}-conditions.png"
-        galleries.append(condition_gallery(render.tasks, conditions, settings, render.cameras[0],
+        galleries.append(condition_gallery(tasks, conditions, settings, source.cameras[0],
                                            picture, suite=suite))  # fmt: skip
     images = [*galleries, *sorted(slot_galleries.glob("*/masks.png"))]
     title = "manirep: " + ", ".join(cfg.sweep.suites)
@@ -546,7 +548,12 @@ def ingest_lerobot_command(
 @ingest_app.command("libero")
 @clear_errors
 def ingest_libero_command(
-    src: Annotated[Path, typer.Option(help="A folder of LIBERO <task>_demo.hdf5 files, or one.")],
+    src: Annotated[
+        Path | None,
+        typer.Option(help="A folder of LIBERO <task>_demo.hdf5 files, or one [default: the "
+                     "`ingest.libero` section of --params, which then gives every setting]."),
+    ] = None,
+    params: ParamsOption = Path("params.yaml"),
     out: Annotated[Path, typer.Option(help="The demo store to write.")] = Path("data/demos/libero"),
     camera: Annotated[
         list[str] | None,
@@ -561,22 +568,43 @@ def ingest_libero_command(
     check_replay: Annotated[
         bool, typer.Option(help="Replay each demo's actions and report the drift per task.")
     ] = True,
+    previews: Annotated[
+        Path | None, typer.Option(help="Folder for one contact sheet per task [default: none].")
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing store at --out.")] = False,
     metrics: MetricsOption = None,
+    progress: ProgressOption = True,
 ) -> None:
     """Read LIBERO-90's released demonstrations into a demo store, re-rendering every recorded
-    state in its recorded scene (any camera, size, quality, with segmentation)."""
+    state in its recorded scene (any camera, size, quality, with segmentation). Without --src it
+    is the `ingest@libero` stage: every setting comes from `ingest.libero` in --params."""
+    from pipeline.config import IngestConfig, load_params
     from pipeline.demos.ingest_libero import ingest_libero
+    from pipeline.demos.preview import write_contact_sheets
+    from pipeline.demos.reader import DemoStore
     from pipeline.envs.base import RenderSettings
 
-    settings = RenderSettings(tuple(camera or ("agentview",)), size, size, quality, segmentation)  # type: ignore[arg-type]
-    report = ingest_libero(src, out, settings, overwrite, demos, check_replay)
+    if src is None:
+        section = load_params(params).ingest.get("libero")
+        if section is None:
+            raise InputError(f"pass --src, or add an `ingest.libero` section to {params}")
+    else:
+        section = IngestConfig(str(src), (), demos or 0, tuple(camera or ("agentview",)),
+                               (size, size), quality, segmentation, check_replay)  # type: ignore[arg-type]  # fmt: skip
+    settings = RenderSettings(section.cameras, *section.resolution, section.quality,
+                              section.segmentation)  # fmt: skip
+    report = ingest_libero(
+        Path(section.src), out, settings, overwrite, section.demos_per_task or None,
+        section.check_replay, section.chunk_frames, section.shard_frames, progress, section.tasks,
+    )  # fmt: skip
     for task in report.tasks:
         row = task.as_dict()
         drift = "" if row["worst_max_qpos_error"] is None else (
             f"; replay drift (max |qpos error|) median {row['median_max_qpos_error']:.3g}, "
             f"worst {row['worst_max_qpos_error']:.3g}")  # fmt: skip
         typer.echo(f"{task.task}: {row['demos']} demos, {row['steps']} steps{drift}")
+    if previews is not None:
+        write_contact_sheets(DemoStore(out), previews)
     typer.echo(f"-> {out}")
     write_metrics(metrics, report.as_dict())
 

@@ -113,6 +113,47 @@ class RenderConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class IngestConfig:
+    """The ingest stage of one suite: its released demonstrations, re-rendered into the suite's
+    demo store in place of the render stage's scripted experts (LIBERO-90's HDF5 files)."""
+
+    src: str
+    """Folder of the released files (LIBERO: `<task>_demo.hdf5`); the stage depends on it."""
+    tasks: tuple[str, ...] = ()
+    """Tasks to keep, by name or alias; empty keeps every file of `src`."""
+    demos_per_task: int = 0
+    """The first N demos of each file; 0 keeps them all (LIBERO-90 ships 50)."""
+    cameras: tuple[str, ...] = ("agentview",)
+    """Cameras re-rendered at every recorded state."""
+    resolution: tuple[int, int] = (128, 128)
+    """Image height and width in pixels."""
+    quality: Literal["fast", "balanced", "default"] = "fast"
+    """As `render.<suite>.quality`."""
+    segmentation: bool = True
+    """Also store a ground-truth entity-id map per camera and step."""
+    check_replay: bool = True
+    """Replay every demo's actions and record the drift from its recorded states, per task."""
+    chunk_frames: int = 32
+    """Frames per Zarr chunk."""
+    shard_frames: int = 512
+    """Frames per Zarr shard; a multiple of chunk_frames."""
+
+    def __post_init__(self) -> None:
+        if not self.src:
+            raise InputError("src must name the folder of the released demonstration files")
+        if self.demos_per_task < 0:
+            raise InputError(f"demos_per_task must be >= 0 (0: all), got {self.demos_per_task}")
+        check_positive(self, ("chunk_frames", "shard_frames"))
+        if min(self.resolution) <= 0:
+            raise InputError(f"resolution must be positive, got {list(self.resolution)}")
+        if self.shard_frames % self.chunk_frames:
+            raise InputError(
+                f"shard_frames ({self.shard_frames}) must be a multiple of chunk_frames "
+                f"({self.chunk_frames})"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
 class EncodeConfig:
     """The encode stage: which demo store, batch size and threads."""
 
@@ -257,6 +298,8 @@ class Params:
         default_factory=lambda: {"metaworld": RenderConfig()}
     )
     """Render settings per suite (the key is the suite name, e.g. metaworld)."""
+    ingest: dict[str, IngestConfig] = dataclasses.field(default_factory=dict)
+    """Suites whose demo store is ingested from released demonstrations instead of rendered."""
     encoders: dict[str, EncoderOptions] = dataclasses.field(default_factory=dict)
     """The encoders the pipeline runs, by registered name, with their options."""
     encode: EncodeConfig = dataclasses.field(default_factory=EncodeConfig)
@@ -293,12 +336,16 @@ class Params:
                 f"pretrain {unnamed}: name the suite whose demos train each slot model, "
                 f"e.g. `suite: {self.sweep.suites[0]}` (one of {sorted(self.render)})"
             )
+        twice = sorted(set(self.render) & set(self.ingest))
+        if twice:
+            raise InputError(f"suites {twice} are under both `render:` and `ingest:`; keep one")
         wanted = [*self.sweep.suites, *(c.suite for c in self.pretrain.values())]
-        missing = sorted({s for s in wanted if s not in self.render})
+        sources = {**self.render, **self.ingest}
+        missing = sorted({s for s in wanted if s not in sources})
         if missing:
             raise InputError(
-                f"suites {missing} (sweep.suites, pretrain.<name>.suite) have no render section; "
-                f"render has {sorted(self.render)}"
+                f"suites {missing} (sweep.suites, pretrain.<name>.suite) have no render or ingest "
+                f"section; render has {sorted(self.render)}, ingest {sorted(self.ingest)}"
             )
 
     def for_suite(self, suite: str | None = None) -> Params:
@@ -315,6 +362,14 @@ class Params:
             train=dataclasses.replace(self.train, suite=suite),
             evaluate=dataclasses.replace(evaluate, suite=suite),
         )
+
+    def demo_source(self, suite: str) -> RenderConfig | IngestConfig:
+        """The section that makes `suite`'s demo store: `render.<suite>` or `ingest.<suite>`."""
+        found = self.render.get(suite) or self.ingest.get(suite)
+        if found is None:
+            raise InputError(f"no render or ingest section for suite {suite!r}; render has "
+                             f"{sorted(self.render)}, ingest {sorted(self.ingest)}")  # fmt: skip
+        return found
 
     def encoder_options(self, name: str) -> tuple[str, EncoderOptions]:
         """The registered encoder and its options for `name`: an entry of `encoders:`, or a slot

@@ -60,23 +60,30 @@ def test_a_slot_model_names_its_suite():
     assert model.suite == "libero"
 
 
-def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
-    """`dvc stage list` on the repo's dvc.yaml with two suites: each stage per suite."""
+def stage_names(folder, params: dict) -> list[str]:
+    """`dvc stage list` of the repo's dvc.yaml under `params`."""
     import shutil
     import subprocess
     import sys
 
     from tests.conftest import REPO
 
-    shutil.copy(REPO / "dvc.yaml", tmp_path / "dvc.yaml")
+    shutil.copy(REPO / "dvc.yaml", folder / "dvc.yaml")
+    (folder / "params.yaml").write_text(yaml.safe_dump(params))
+    dvc = [sys.executable, "-m", "dvc"]
+    subprocess.run([*dvc, "init", "--no-scm", "-q"], cwd=folder, check=True)
+    return subprocess.run([*dvc, "stage", "list", "--name-only"], cwd=folder, check=True,
+                          capture_output=True, text=True).stdout.split()  # fmt: skip
+
+
+def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
+    """Two suites: each stage after render once per suite."""
+    from tests.conftest import REPO
+
     two = yaml.safe_load((REPO / "params.yaml").read_text())
     two["render"]["libero"] = {"tasks": ["k3-turn-on-the-stove"]}
     two["sweep"].update(suites=["metaworld", "libero"], encoders=["efficientnet_lite0"], seeds=[0])
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump(two))
-    dvc = [sys.executable, "-m", "dvc"]
-    subprocess.run([*dvc, "init", "--no-scm", "-q"], cwd=tmp_path, check=True)
-    listed = subprocess.run([*dvc, "stage", "list", "--name-only"], cwd=tmp_path, check=True,
-                            capture_output=True, text=True).stdout.split()  # fmt: skip
+    listed = stage_names(tmp_path, two)
     for suite in ("metaworld", "libero"):
         assert f"render@{suite}" in listed and f"encode@{suite}-efficientnet_lite0" in listed
         assert f"train@{suite}-efficientnet_lite0-0" in listed
@@ -84,3 +91,13 @@ def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
         assert f"evaluate@{suite}-efficientnet_lite0-0" in listed
         assert f"encode_slots@{suite}-dinosaur" in listed
     assert "pretrain@dinosaur" in listed and "report" in listed
+
+
+def test_the_paper_profile_ingests_libero_90(tmp_path):
+    from pipeline.profiles import profile_path
+
+    paper = yaml.safe_load(profile_path("paper").read_text())
+    assert load_params(profile_path("paper")).ingest["libero"].demos_per_task == 50
+    listed = stage_names(tmp_path, paper)
+    assert "ingest@libero" in listed and "render@libero" not in listed
+    assert "evaluate@libero-videosaur_star-2" in listed and "render@metaworld" in listed

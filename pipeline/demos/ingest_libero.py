@@ -78,6 +78,23 @@ def demo_files(src: Path) -> list[Path]:
     return files
 
 
+def pick_tasks(files: list[Path], tasks: tuple[str, ...]) -> list[Path]:
+    """The files of `tasks` (names or aliases), in that order; all of them when `tasks` is empty.
+    A task with no file is an error naming the tasks that have one."""
+    from pipeline.envs.libero import check_tasks
+
+    if not tasks:
+        return files
+    by_task = {task_of(path): path for path in files}
+    wanted = check_tasks(tasks)
+    absent = [t for t in wanted if t not in by_task]
+    if absent:
+        raise MissingInputError(
+            f"no demonstration file for {absent}; the files hold {sorted(by_task)}"
+        )
+    return [by_task[t] for t in wanted]
+
+
 def task_of(path: Path) -> str:
     """The LIBERO-90 task a demonstration file is named after; unknown names are errors."""
     from pipeline.envs.libero import check_tasks
@@ -207,6 +224,7 @@ def ingest_libero(
     chunk_frames: int = 32,
     shard_frames: int = 512,
     progress: bool = True,
+    tasks: tuple[str, ...] = (),
 ) -> IngestReport:
     """Write LIBERO demonstration files as a demo store; returns what was written and the drift.
 
@@ -216,18 +234,19 @@ def ingest_libero(
         settings: cameras, size, quality and segmentation of the re-rendered frames.
         demos_per_task: keep the first N demos of each file (all by default).
         check_replay: also replay each demo's actions and measure the drift.
+        tasks: keep these tasks' files only (names or aliases; every file when empty).
     """
     from pipeline.envs.libero import STATE_DIM, LiberoEnv, check_cameras
 
     check_cameras(settings.cameras)
-    files = demo_files(src)
-    tasks = [task_of(path) for path in files]  # every name is checked before any work
+    files = pick_tasks(demo_files(src), tasks)
+    tasks = tuple(task_of(path) for path in files)  # every name is checked before any work
     for path in files:
         open_demos(path).close()  # and every file's layout
     arrays = demo_arrays(settings.cameras, settings.height, settings.width,
                          settings.segmentation, STATE_DIM, 9, 7)  # fmt: skip
     request = {
-        "suite": "libero", "source": str(Path(src).resolve()), "tasks": tasks,
+        "suite": "libero", "source": str(Path(src).resolve()), "tasks": list(tasks),
         "cameras": list(settings.cameras), "resolution": [settings.height, settings.width],
         "quality": settings.quality, "segmentation": settings.segmentation,
         "condition": "id", "pool": "train", "recorded": True, "schema": SCHEMA,

@@ -22,6 +22,9 @@ render:
     chunk_frames: 32
     shard_frames: 512
 
+# Suites whose demos come from released recordings instead (`manirep ingest --help`); see the paper profile.
+ingest: {}
+
 # Every encoder the pipeline runs (one encode stage each), by registered name (`manirep encoders`).
 encoders:
   efficientnet_lite0:
@@ -43,7 +46,7 @@ encode:
 
 # The policies trained and evaluated: suites x encoders x seeds, plus the blind baseline per suite and seed.
 sweep:
-  suites: [libero]   # one render.<suite> section each
+  suites: [libero]   # one render.<suite> or ingest.<suite> section each
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
 

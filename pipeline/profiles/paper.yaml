@@ -1,6 +1,8 @@
-# paper: the protocol of Chapin et al. (2025) in MetaWorld, for machines with GPUs and hub access.
-# 10 tasks x 50 expert demonstrations at 224 px; the paper's frozen encoders; BAKU with 8 layers,
-# 4 heads, history 4, chunks of 10; 3 seeds x 50 rollouts per task and condition.
+# paper: the protocol of Chapin et al. (2025) in MetaWorld and LIBERO-90, for machines with GPUs and
+# hub access. MetaWorld: 10 tasks x 50 expert demonstrations at 224 px. LIBERO-90: its 90 tasks x
+# 50 released demonstrations, ingested from the HDF5 files (download them into
+# data/sources/libero_90 first: `manirep ingest libero --help`). The paper's frozen encoders; BAKU
+# with 8 layers, 4 heads, history 4, chunks of 10; 3 seeds x 50 rollouts per task and condition.
 # Use: manirep profile paper --out params.yaml --force && dvc repro
 render:
   metaworld:
@@ -19,6 +21,19 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+# LIBERO-90's released demonstrations (<task>_demo.hdf5), each recorded state re-rendered
+ingest:
+  libero:
+    src: data/sources/libero_90
+    tasks: []                 # every file: the 90 tasks
+    demos_per_task: 50
+    cameras: [agentview, robot0_eye_in_hand]
+    resolution: [224, 224]
+    quality: balanced
+    segmentation: true
+    check_replay: true
+    chunk_frames: 32
+    shard_frames: 512
 encoders:
   resnet50: {dtype: bfloat16}
   r3m_resnet50: {dtype: bfloat16}
@@ -33,7 +48,7 @@ encode:
   # likewise evaluate.backend / evaluate.workers, and train.launcher: torchrun with train.nproc.
   backend: local
 sweep:
-  suites: [metaworld]   # one render.<suite> section each
+  suites: [metaworld, libero]   # one render.<suite> or ingest.<suite> section each
   encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
              dinosaur_star, videosaur_star]
   seeds: [0, 1, 2]
@@ -140,6 +155,7 @@ evaluate:
   seed: 0
   aggregate: true
   check_frames: 4
-  per_suite: {}
+  per_suite:
+    libero: {horizon: 600}   # LIBERO's step cap; 50 rollouts from its 50 held-out start states
 # paired differences against the global DINOv2 vector
 report: {reference: dinov2_vitb14}

@@ -7,6 +7,7 @@ render:
     resolution: [32, 32]
     chunk_frames: 16
     shard_frames: 64
+ingest: {}
 encoders:
   efficientnet_lite0: {image_size: 32}
 encode: {batch_size: 16}

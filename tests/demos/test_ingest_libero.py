@@ -141,3 +141,44 @@ def test_another_layout_and_unknown_tasks_are_refused(tmp_path):
         ingest_libero(
             unknown, tmp_path / "s4", RenderSettings(("corner2",), 32, 32), progress=False
         )
+
+
+def test_the_ingest_stage_reads_its_section(demo_dir, tmp_path, monkeypatch):
+    """`ingest@libero` (no --src): every setting from `ingest.libero`, tasks by alias."""
+    import yaml
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    folder, _ = demo_dir
+    monkeypatch.chdir(tmp_path)
+    section = {"src": str(folder), "tasks": ["k10-close-the-top-drawer-of-the-cabinet"],
+               "demos_per_task": 1, "resolution": [24, 24], "check_replay": False}  # fmt: skip
+    params = {"render": {"metaworld": {"tasks": ["button-press"]}}, "ingest": {"libero": section},
+              "sweep": {"suites": ["metaworld", "libero"]}}  # fmt: skip
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    runner = CliRunner()
+    args = ["ingest", "libero", "--out", "data/demos/libero", "--previews", "previews"]
+    result = runner.invoke(app, [*args, "--no-progress"])
+    assert result.exit_code == 0, result.output
+    store = DemoStore(tmp_path / "data/demos/libero")
+    assert store.tasks == (TASK,) and store.n_episodes == 1
+    assert store.array("frames/agentview")[0].shape == (24, 24, 3)
+    assert list((tmp_path / "previews").glob("*.png"))
+    section["tasks"] = ["k3-turn-on-the-stove"]
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    result = runner.invoke(app, ["ingest", "libero", "--out", "other", "--no-progress"])
+    assert result.exit_code == 2
+    assert "no demonstration file for ['KITCHEN_SCENE3_turn_on_the_stove']" in result.output
+    assert TASK in result.output and not (tmp_path / "other").exists()
+
+
+def test_a_suite_is_rendered_or_ingested_not_both():
+    from pipeline.config import ConfigError, Params, from_mapping
+
+    both = {"render": {"libero": {"tasks": ["k3-turn-on-the-stove"]}},
+            "ingest": {"libero": {"src": "data/sources/libero_90"}}}  # fmt: skip
+    with pytest.raises(ConfigError, match=r"\['libero'\] are under both `render:` and `ingest:`"):
+        from_mapping(Params, both)
+    with pytest.raises(ConfigError, match="src must name the folder"):
+        from_mapping(Params, {"ingest": {"libero": {"src": ""}}})
