@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from pipeline.errors import InputError, OutputExistsError
+from pipeline.errors import InputError, OutputExistsError, RunFailed
 
 app = typer.Typer(
     help="manirep: which visual representation (global, dense, slots) makes manipulation policies "
@@ -299,6 +299,100 @@ def report(
     result = build_report({s: evals / s for s in cfg.sweep.suites}, out, images, title, cfg.report)
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
+
+
+@app.command()
+@clear_errors
+def deploy(
+    policy: Annotated[Path, typer.Option(help="A trained policy's checkpoint folder.")],
+    encoder: Annotated[
+        str, typer.Option(help="Its encoder: a name under `encoders:` or `pretrain:`, or blind.")
+    ],
+    instruction: Annotated[
+        str | None,
+        typer.Option(help="The task to do [default: the policy's only task, or the replayed "
+                     "episode's]."),
+    ] = None,
+    params: ParamsOption = Path("params.yaml"),
+    robot: Annotated[str, typer.Option(help="A LeRobot robot type.")] = "so100_follower",
+    port: Annotated[str, typer.Option(help="The robot's serial port.")] = "",
+    robot_id: Annotated[str, typer.Option(help="The robot's LeRobot id (its calibration).")] = "follower",
+    camera: Annotated[
+        list[str] | None,
+        typer.Option(help="NAME=INDEX_OR_PATH of an OpenCV camera (repeat for more)."),
+    ] = None,
+    height: Annotated[int, typer.Option(min=1, help="Camera frame height.")] = 480,
+    width: Annotated[int, typer.Option(min=1, help="Camera frame width.")] = 640,
+    replay: Annotated[
+        Path | None,
+        typer.Option(help="Drive a replay of this demo store's episode instead of an arm."),
+    ] = None,
+    episode: Annotated[int, typer.Option(min=0, help="The episode --replay serves.")] = 0,
+    camera_key: Annotated[
+        list[str] | None,
+        typer.Option(help="The robot cameras the policy reads, in its token order [default: "
+                     "those it was trained on]."),
+    ] = None,
+    steps: Annotated[int, typer.Option(min=1, help="Control steps to run.")] = 300,
+    fps: Annotated[float, typer.Option(min=1, help="Control rate (Hz).")] = 30.0,
+    dry_run: Annotated[
+        bool, typer.Option(help="Capture, encode and act, but send nothing to the robot.")
+    ] = False,
+    max_step: Annotated[
+        float,
+        typer.Option(min=0, help="Largest change of a joint target per step, from its present "
+                     "position (robot units; 0: none)."),
+    ] = 0.0,
+    limits_from: Annotated[
+        Path | None,
+        typer.Option(help="Joint limits from this demo store's actions [default: the training "
+                     "actions' mean +/- 4 std]."),
+    ] = None,
+    margin: Annotated[
+        float, typer.Option(min=0, help="Widen --limits-from's ranges by this share of each.")
+    ] = 0.1,
+    log: Annotated[Path | None, typer.Option(help="A CSV of every step's latencies and target.")] = None,
+    metrics: MetricsOption = None,
+) -> None:
+    """Run a trained policy on a LeRobot robot with the same frozen encoder as in training, at the
+    control rate, clamping joint targets; prints latency per part against the step budget."""
+    from pipeline.config import load_params
+    from pipeline.deploy.build import build_deployment, make_robot
+
+    cfg = load_params(params)
+    if replay is not None:
+        from pipeline.deploy.replay import ReplayRobot, ReplayRobotConfig
+
+        arm = ReplayRobot(ReplayRobotConfig(store=str(replay), episode=episode))
+    else:
+        if not port:
+            raise InputError("pass --port for the robot, or --replay STORE to run without one")
+        sources = dict(c.split("=", 1) for c in camera or [] if "=" in c)
+        if len(sources) != len(camera or []):
+            raise InputError(f"--camera takes NAME=INDEX_OR_PATH, got {camera}")
+        arm = make_robot(robot, port, sources, (height, width), int(fps), robot_id)
+    try:
+        arm.connect()
+    except (ConnectionError, OSError) as error:
+        raise RunFailed(f"could not connect to {robot} on {port!r}: {error}") from error
+    try:
+        run = build_deployment(cfg, encoder, policy, arm, tuple(camera_key or ()), limits_from,
+                               margin, max_step)  # fmt: skip
+        known = run.runner.bundle.instructions
+        task = instruction or getattr(arm, "instruction", None) or (known[0] if len(known) == 1 else None)
+        if task is None:
+            raise InputError(f"pass --instruction: the policy knows {known}")
+        report = run.run(task, steps, fps, dry_run, log)
+    finally:
+        arm.disconnect()
+    summary = report.summary()
+    for part in ("capture", "encode", "policy", "send", "total"):
+        ms = summary[f"{part}_ms"]
+        typer.echo(f"{part:8s} median {ms['median']:7.2f} ms  p95 {ms['p95']:7.2f} ms")
+    typer.echo(f"{summary['steps']} steps at {fps:g} Hz (budget {summary['budget_ms']:.1f} ms), "
+               f"{summary['over_budget_fraction']:.0%} over budget, clamp acted on "
+               f"{summary['clamped_steps']}{' (dry run: nothing sent)' if dry_run else ''}")  # fmt: skip
+    write_metrics(metrics, summary)
 
 
 @app.command("plots-template")

@@ -32,6 +32,7 @@ class PolicyData:
     lengths: np.ndarray  # (E,)
     episode_task: np.ndarray  # (E,) task id
     instructions: list[str]  # one per task id
+    cameras: tuple[str, ...] = ()  # the views, in token order
 
 
 def load_policy_data(demos: DemoStore, features: FeatureStore | None) -> PolicyData:
@@ -55,6 +56,7 @@ def load_policy_data(demos: DemoStore, features: FeatureStore | None) -> PolicyD
         lengths=demos.episodes["length"],
         episode_task=demos.episodes["task_id"],
         instructions=instructions,
+        cameras=tuple(demos.cameras),
     )
 
 

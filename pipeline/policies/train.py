@@ -116,7 +116,7 @@ def train_policy(
     )
     bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings, encoder,
                           {"request": request, "train_episodes": train_eps.tolist(),
-                           "val_episodes": val_eps.tolist()})  # fmt: skip
+                           "val_episodes": val_eps.tolist(), "cameras": list(data.cameras)})  # fmt: skip
     if (out / "policy").exists():
         raise OutputExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
     if dist.main:

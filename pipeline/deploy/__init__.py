@@ -1,0 +1,1 @@
+"""Running a trained policy on a LeRobot robot: the same frozen encoder, at the control rate."""

@@ -1,0 +1,114 @@
+"""Putting a deployment together: the checkpoint, its frozen encoder, the robot, the clamp."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import Params
+from pipeline.deploy.clamp import JointClamp
+from pipeline.deploy.loop import Deployment
+from pipeline.deploy.robot_io import RobotIO
+from pipeline.errors import InputError
+from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint
+from pipeline.policies.fit import BLIND
+from pipeline.policies.runner import PolicyRunner
+from pipeline.zoo import build_encoder
+
+
+def policy_cameras(bundle: PolicyBundle, cameras: tuple[str, ...]) -> tuple[str, ...]:
+    """The cameras the policy reads, in token order: as trained, or `cameras` when given."""
+    trained = tuple(bundle.meta.get("cameras") or ())
+    views = bundle.model.cfg.views if bundle.model.cfg.kind != BLIND else 0
+    chosen = cameras or trained
+    if views and len(chosen) != views:
+        raise InputError(f"the policy reads {views} camera(s) (trained on {list(trained) or '?'}); "
+                         f"got {list(chosen)}: name them with --camera-key")  # fmt: skip
+    return chosen if views else ()
+
+
+def joint_clamp(bundle: PolicyBundle, limits_from: Path | None, margin: float,
+                max_step: float) -> JointClamp:  # fmt: skip
+    """From a demo store's actions (widened by `margin`), else from the checkpoint's normaliser."""
+    if limits_from is None:
+        norm = bundle.action_norm
+        return JointClamp.from_normalizer(norm.mean, norm.std, max_step)
+    from pipeline.demos.reader import DemoStore
+
+    actions = DemoStore(limits_from).array("action")[:]
+    if actions.shape[1] != len(bundle.action_norm.mean):
+        raise InputError(f"{limits_from} holds {actions.shape[1]}-D actions; the policy outputs "
+                         f"{len(bundle.action_norm.mean)}")  # fmt: skip
+    return JointClamp.from_actions(actions, margin, max_step)
+
+
+def build_deployment(
+    params: Params,
+    encoder_name: str,
+    policy: Path,
+    robot: Any,
+    cameras: tuple[str, ...] = (),
+    limits_from: Path | None = None,
+    margin: float = 0.1,
+    max_step: float = 0.0,
+) -> Deployment:
+    """A `Deployment` of the checkpoint `policy` on `robot` (connected). The encoder is built from
+    `params` by name as in the encode stage, and must be the one the policy was trained on."""
+    bundle = load_checkpoint(policy)
+    encoder = None
+    if encoder_name != BLIND:
+        family, options = params.encoder_options(encoder_name)
+        encoder = build_encoder(family, options)
+        bundle.check_features({"name": encoder.name, "kind": encoder.kind,
+                               "token_shape": list(encoder.token_shape),
+                               "weights_sha256": encoder.weights_sha256})  # fmt: skip
+    elif bundle.model.cfg.kind != BLIND:
+        raise InputError(
+            f"{policy} was trained on {bundle.encoder.get('name')} features, not blind"
+        )
+    cfg = bundle.model.cfg
+    io = RobotIO.for_policy(robot, policy_cameras(bundle, cameras), cfg.proprio_dim, cfg.action_dim)
+    clamp = joint_clamp(bundle, limits_from, margin, max_step)
+    return Deployment(robot, PolicyRunner(bundle, aggregate=True), encoder, io, clamp)
+
+
+def make_robot(kind: str, port: str, cameras: dict[str, str], size: tuple[int, int], fps: int,
+               robot_id: str) -> Any:  # fmt: skip
+    """A LeRobot robot of type `kind` (e.g. so100_follower) with OpenCV cameras name -> index or
+    path, not yet connected."""
+    from lerobot.cameras.opencv import OpenCVCameraConfig
+    from lerobot.robots.config import RobotConfig
+    from lerobot.robots.utils import make_robot_from_config
+
+    known = robot_types()
+    if kind not in known:
+        raise InputError(f"unknown robot type {kind!r}; LeRobot knows {known}")
+    configs = {
+        name: OpenCVCameraConfig(
+            index_or_path=int(src) if src.isdigit() else Path(src),
+            width=size[1],
+            height=size[0],
+            fps=fps,
+        )  # fmt: skip
+        for name, src in cameras.items()
+    }
+    config = RobotConfig.get_choice_class(kind)(port=port, cameras=configs, id=robot_id)
+    return make_robot_from_config(config)
+
+
+def robot_types() -> list[str]:
+    """Every robot type LeRobot registers (its robot packages imported; those whose optional
+    dependencies are missing are left out)."""
+    import importlib
+    import pkgutil
+
+    import lerobot.robots
+    from lerobot.robots.config import RobotConfig
+
+    for module in pkgutil.iter_modules(lerobot.robots.__path__):
+        if module.ispkg:
+            try:
+                importlib.import_module(f"lerobot.robots.{module.name}")
+            except ImportError:
+                continue
+    return sorted(t for t in RobotConfig.get_known_choices() if t != "manirep_replay")
