@@ -158,7 +158,8 @@ class EncodeConfig:
     """The encode stage: which demo store, batch size and threads."""
 
     suite: str = "metaworld"
-    """Suite whose demo store (data/demos/<suite>) is encoded; set by `--suite`, not a key."""
+    """Suite whose demo store (data/demos/<suite>) is encoded; set per stage by `--suite` (from
+    `sweep.suites`). Written here (the older layout), it names the first of `sweep.suites`."""
     batch_size: int = 32
     """Frames per forward pass."""
     threads: int = 0
@@ -187,8 +188,9 @@ class EvalConfig:
     """The evaluate stage: live rollouts per task and condition, seeds apart from the demos'."""
 
     suite: str = "metaworld"
-    """Suite whose demo store (cameras, size, quality) and tasks are evaluated; set by `--suite`,
-    not a key."""
+    """Suite whose demo store (cameras, size, quality) and tasks are evaluated; set per stage by
+    `--suite` (from `sweep.suites`). Written here (the older layout), it names the first of
+    `sweep.suites`."""
     conditions: tuple[str, ...] = DEFAULT_CONDITIONS
     """Visual conditions (`manirep conditions`); `id` is in distribution."""
     episodes_per_task: int = 10
@@ -391,13 +393,32 @@ SUITE_SECTIONS = ("encode", "train", "evaluate")
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Read and check `params.yaml`."""
     data = read_yaml(path)
-    for section in SUITE_SECTIONS:
-        if isinstance(data.get(section), dict) and "suite" in data[section]:
-            raise ConfigError(
-                f"{path}: {section}.suite is not a key: list the suites under `sweep.suites` "
-                "(every stage takes one with --suite)"
-            )
+    _legacy_suite(data, str(path))
     return from_mapping(Params, data, where=str(path))
+
+
+def _legacy_suite(data: dict[str, Any], where: str) -> None:
+    """Params written before `sweep.suites` name one suite as `encode|train|evaluate.suite`.
+    They still load: that suite becomes the first of `sweep.suites` (the one stages use without
+    --suite; `sweep.suites` is made of it when absent), and slot models without a `suite` train on
+    it. Sections naming different suites, or one outside `sweep.suites`, are errors."""
+    named = {s: data[s]["suite"] for s in SUITE_SECTIONS
+             if isinstance(data.get(s), dict) and "suite" in data[s]}  # fmt: skip
+    if len(set(named.values())) > 1:
+        raise ConfigError(f"{where}: the sections name different suites {named}; list the suites "
+                          "under `sweep.suites` and run each stage with --suite")  # fmt: skip
+    sweep = data.get("sweep") if isinstance(data.get("sweep"), dict) else {}
+    suites = list(sweep.get("suites") or [])
+    if named:
+        suite = next(iter(named.values()))
+        if suites and suite not in suites:
+            raise ConfigError(f"{where}: {sorted(named)} name suite {suite!r}, which is not in "
+                              f"sweep.suites {suites}")  # fmt: skip
+        suites = [suite, *(s for s in suites if s != suite)]
+        data["sweep"] = {**sweep, "suites": suites}
+    for section in (data.get("pretrain") or {}).values():
+        if isinstance(section, dict) and not section.get("suite") and suites:
+            section["suite"] = suites[0]
 
 
 def pretrain_section(params: str | Path, name: str) -> PretrainConfig:

@@ -45,10 +45,27 @@ def test_per_suite_overrides_are_checked_at_load(override, match):
         params(evaluate={"per_suite": {"libero": override}})
 
 
-def test_the_suite_is_not_a_section_key(tmp_path):
+def test_params_that_name_one_suite_per_section_still_load(tmp_path):
+    """The layout before `sweep.suites`: `encode|train|evaluate.suite`, slot models unnamed."""
     path = tmp_path / "params.yaml"
-    path.write_text(yaml.safe_dump({"render": RENDER, "encode": {"suite": "libero"}}))
-    expected = r"encode.suite is not a key: list the suites under `sweep.suites`"
+    libero = {"suite": "libero"}
+    old = {"render": RENDER, "encode": dict(libero), "train": dict(libero),
+           "evaluate": dict(libero), "pretrain": {"slots": {"model": "dinosaur"}}}  # fmt: skip
+    path.write_text(yaml.safe_dump(old))
+    p = load_params(path)
+    assert p.sweep.suites == ("libero",) and p.pretrain["slots"].suite == "libero"
+    assert p.for_suite().evaluate.suite == "libero"
+    old["sweep"] = {"suites": ["metaworld", "libero"]}
+    path.write_text(yaml.safe_dump(old))
+    assert load_params(path).sweep.suites == ("libero", "metaworld")  # the named one first
+    old["encode"]["suite"] = "metaworld"
+    path.write_text(yaml.safe_dump(old))
+    with pytest.raises(ConfigError, match="name different suites"):
+        load_params(path)
+    old["sweep"]["suites"] = ["metaworld"]
+    old["encode"]["suite"] = old["train"]["suite"] = old["evaluate"]["suite"] = "libero"
+    path.write_text(yaml.safe_dump(old))
+    expected = r"'libero', which is not in sweep.suites \['metaworld'\]"
     with pytest.raises(ConfigError, match=expected):
         load_params(path)
 

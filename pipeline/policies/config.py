@@ -80,7 +80,8 @@ class TrainConfig(TrainSettings, BakuArch):
     """The train stage (`train:`): a BAKU-style policy per (encoder, seed), from cached features."""
 
     suite: str = "metaworld"
-    """Suite whose demo and feature stores are used; set by `--suite`, not a key."""
+    """Suite whose demo and feature stores are used; set per stage by `--suite` (from
+    `sweep.suites`). Written here (the older layout), it names the first of `sweep.suites`."""
     text_model: str = "all-MiniLM-L6-v2"
     """Sentence embedding model of the instructions (any Hugging Face text model)."""
     threads: int = 0
