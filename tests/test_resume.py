@@ -319,3 +319,24 @@ def test_checkpoint_every_must_be_positive():
 
     with pytest.raises(InputError, match="checkpoint_every must be positive"):
         PretrainConfig(checkpoint_every=0)
+
+
+@pytest.mark.slow
+def test_a_libero_render_resumes_to_the_same_store(tmp_path):
+    """LIBERO's episodes are functions of their seed too: killed after its first demonstration,
+    the render stage resumes to the store an unbroken run writes."""
+    libero = {"render": {"libero": {"tasks": ["k10-close-the-top-drawer-of-the-cabinet"],
+                                    "demos_per_task": 2, "cameras": ["agentview"],
+                                    "resolution": [32, 32], "horizon": 300, "chunk_frames": 16,
+                                    "shard_frames": 64}},
+              "sweep": {"suites": ["libero"]}}  # fmt: skip
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(libero))
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    run(stage(tmp_path, "render", "--suite", "libero", "--out", whole, "--previews",
+              tmp_path / "p1"), tmp_path)  # fmt: skip
+    args = stage(tmp_path, "render", "--suite", "libero", "--out", cut, "--previews",
+                 tmp_path / "p2")  # fmt: skip
+    kill_when(args, tmp_path, partial_episodes(cut))
+    assert not cut.exists()
+    run(args, tmp_path)
+    assert_same_files(whole, cut)
