@@ -411,7 +411,7 @@ def plots_template(
 @app.command()
 @clear_errors
 def profile(
-    name: Annotated[str, typer.Argument(help="A packaged profile: tiny or paper.")],
+    name: Annotated[str, typer.Argument(help="A packaged profile: tiny, libero, paper or pretraining-data.")],
     out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,
 ) -> None:

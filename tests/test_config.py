@@ -17,7 +17,7 @@ from pipeline.config import (
 from tests.conftest import REPO
 
 
-@pytest.mark.parametrize("name", ["tiny", "paper", "libero"])
+@pytest.mark.parametrize("name", ["tiny", "paper", "libero", "pretraining-data"])
 def test_packaged_profiles_load(name):
     from pipeline.profiles import profile_path
 
@@ -30,7 +30,8 @@ def test_every_configured_encoder_is_registered():
     from pipeline.profiles import profile_path
     from pipeline.zoo import encoder_names
 
-    for path in (REPO / "params.yaml", profile_path("paper"), profile_path("tiny")):
+    profiles = [profile_path(name) for name in ("paper", "tiny", "libero", "pretraining-data")]
+    for path in (REPO / "params.yaml", *profiles):
         assert set(load_params(path).encoders) <= set(encoder_names()), path
 
 

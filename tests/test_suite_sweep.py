@@ -118,3 +118,13 @@ def test_the_paper_profile_ingests_libero_90(tmp_path):
     listed = stage_names(tmp_path, paper)
     assert "ingest@libero" in listed and "render@libero" not in listed
     assert "evaluate@libero-videosaur_star-2" in listed and "render@metaworld" in listed
+
+
+def test_the_pretraining_data_profile_runs_each_model_in_both_suites(tmp_path):
+    from pipeline.profiles import profile_path
+
+    listed = stage_names(tmp_path, yaml.safe_load(profile_path("pretraining-data").read_text()))
+    for model in ("videosaur_bridge", "videosaur_mixture"):
+        assert f"pretrain@{model}" in listed and f"encode_slots@libero-{model}" in listed
+        assert f"evaluate@metaworld-{model}-2" in listed
+    assert "encode@libero-videosaur_dinov2" in listed  # the released model, by its encoder
