@@ -74,7 +74,8 @@ class Deployment:
         """(1, V, N, D) tokens of one observation, one encoder call per camera."""
         if self.encoder is None:
             return None
-        views = [self.encoder.encode(frames[c][None], None) for c in self.io.camera_keys]
+        views = [self.encoder.encode(frames[c][None], None, [v])  # a stream per camera
+                 for v, c in enumerate(self.io.camera_keys)]  # fmt: skip
         return np.stack(views, axis=1)
 
     def run(self, instruction: str, steps: int, fps: float, dry_run: bool,
@@ -89,7 +90,7 @@ class Deployment:
         report = DeployReport(fps, dry_run)
         self.runner.reset(1)
         if self.encoder is not None:
-            self.encoder.reset(1)
+            self.encoder.reset(len(self.io.camera_keys))
         rows = []
         for step in range(steps):
             tick = time.perf_counter()

@@ -87,27 +87,33 @@ class PolicyActor:
     def reset(self, n_envs: int) -> None:
         self.runner.reset(n_envs)
         if self.encoder is not None:
-            self.encoder.reset(n_envs)
+            self.encoder.reset(n_envs * len(self.cameras))
+
+    def streams(self, envs: list[int], view: int) -> list[int]:
+        """The encoder streams of camera `view` of `envs`: one stream per env and camera, as the
+        encode stage runs each camera of an episode as its own stream."""
+        return [e * len(self.cameras) + view for e in envs]
 
     def restart(self, envs: list[int]) -> None:
         """New episodes in `envs`: their histories, chunk queues and encoder streams start over."""
         self.runner.restart(envs)
         if self.encoder is not None:
-            self.encoder.restart(envs)
+            views = range(len(self.cameras))
+            self.encoder.restart([s for v in views for s in self.streams(envs, v)])
 
     def tokens(self, observations: list[Observation], envs: list[int]) -> np.ndarray | None:
         """(E, V, N, D) tokens, one encoder batch per camera."""
         if self.encoder is None:
             return None
         views = []
-        for camera in self.cameras:
+        for view, camera in enumerate(self.cameras):
             frames = np.stack([o.frames[camera] for o in observations])
             seg = (
                 np.stack([o.seg[camera] for o in observations])
                 if self.encoder.needs_segmentation
                 else None
             )
-            views.append(self.encoder.encode(frames, seg, envs))
+            views.append(self.encoder.encode(frames, seg, self.streams(envs, view)))
         return np.stack(views, axis=1)
 
     def act(

@@ -170,3 +170,31 @@ def test_checkpoint_encoder_loads_a_pretrained_folder(tmp_path):
         ENCODERS.get("dinosaur")(EncoderOptions(extra={"checkpoint": str(tmp_path)}))
     with pytest.raises(ValueError, match="videosaur"):
         ENCODERS.get("videosaur")(EncoderOptions(extra={"checkpoint": str(tmp_path)}))
+
+
+def test_each_camera_of_a_rollout_is_its_own_videosaur_stream():
+    """Two cameras, two envs: each camera's slots are those of a single-stream run over that
+    camera's frames alone, as the encode stage computed the stored features."""
+    from types import SimpleNamespace
+
+    from pipeline.eval.rollout import PolicyActor
+    from pipeline.slots.config import PretrainConfig
+    from pipeline.slots.encoders import _untrained
+
+    cfg = PretrainConfig(model="videosaur", image_size=64, iters=2)
+    enc = _untrained("videosaur", cfg, True, EncoderOptions(random_init=True, image_size=64), {})
+    frames = RNG.integers(0, 255, (3, 2, 2, 48, 64, 3), dtype=np.uint8)  # (T, env, camera, ...)
+    alone = {}
+    for env in range(2):
+        for cam in range(2):
+            enc.reset(1)
+            alone[env, cam] = [enc.encode(frames[t, env, cam][None])[0] for t in range(3)]
+    actor = PolicyActor(runner=SimpleNamespace(reset=lambda n: None), encoder=enc,
+                        cameras=("a", "b"))  # fmt: skip
+    actor.reset(2)
+    for t in range(3):
+        obs = [SimpleNamespace(frames={"a": frames[t, e, 0], "b": frames[t, e, 1]}) for e in (1, 0)]
+        tokens = actor.tokens(obs, [1, 0])  # (E, V, K, D), envs in another order
+        for row, env in enumerate((1, 0)):
+            for cam in range(2):
+                np.testing.assert_allclose(tokens[row, cam], alone[env, cam][t], atol=1e-5)
