@@ -22,8 +22,9 @@ def policy_cameras(bundle: PolicyBundle, cameras: tuple[str, ...]) -> tuple[str,
     views = bundle.model.cfg.views if bundle.model.cfg.kind != BLIND else 0
     chosen = cameras or trained
     if views and len(chosen) != views:
-        raise InputError(f"the policy reads {views} camera(s) (trained on {list(trained) or '?'}); "
-                         f"got {list(chosen)}: name them with --camera-key")  # fmt: skip
+        trained_on = f"trained on {list(trained)}" if trained else "its checkpoint names none"
+        raise InputError(f"the policy reads {views} camera(s) ({trained_on}); got "
+                         f"{list(chosen)}: name them with --camera-key")  # fmt: skip
     return chosen if views else ()
 
 
