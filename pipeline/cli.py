@@ -295,8 +295,9 @@ def report(
         galleries.append(condition_gallery(tasks, conditions, settings, source.cameras[0],
                                            picture, suite=suite))  # fmt: skip
     images = [*galleries, *sorted(slot_galleries.glob("*/masks.png"))]
-    title = "manirep: " + ", ".join(cfg.sweep.suites)
-    result = build_report({s: evals / s for s in cfg.sweep.suites}, out, images, title, cfg.report)
+    suites = [*cfg.sweep.suites, *cfg.report.scored]
+    title = "manirep: " + ", ".join(suites)
+    result = build_report({s: evals / s for s in suites}, out, images, title, cfg.report)
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
 
@@ -316,7 +317,9 @@ def deploy(
     params: ParamsOption = Path("params.yaml"),
     robot: Annotated[str, typer.Option(help="A LeRobot robot type.")] = "so100_follower",
     port: Annotated[str, typer.Option(help="The robot's serial port.")] = "",
-    robot_id: Annotated[str, typer.Option(help="The robot's LeRobot id (its calibration).")] = "follower",
+    robot_id: Annotated[
+        str, typer.Option(help="The robot's LeRobot id (its calibration).")
+    ] = "follower",
     camera: Annotated[
         list[str] | None,
         typer.Option(help="NAME=INDEX_OR_PATH of an OpenCV camera (repeat for more)."),
@@ -351,7 +354,9 @@ def deploy(
     margin: Annotated[
         float, typer.Option(min=0, help="Widen --limits-from's ranges by this share of each.")
     ] = 0.1,
-    log: Annotated[Path | None, typer.Option(help="A CSV of every step's latencies and target.")] = None,
+    log: Annotated[
+        Path | None, typer.Option(help="A CSV of every step's latencies and target.")
+    ] = None,
     metrics: MetricsOption = None,
 ) -> None:
     """Run a trained policy on a LeRobot robot with the same frozen encoder as in training, at the
@@ -379,7 +384,8 @@ def deploy(
         run = build_deployment(cfg, encoder, policy, arm, tuple(camera_key or ()), limits_from,
                                margin, max_step)  # fmt: skip
         known = run.runner.bundle.instructions
-        task = instruction or getattr(arm, "instruction", None) or (known[0] if len(known) == 1 else None)
+        only = known[0] if len(known) == 1 else None
+        task = instruction or getattr(arm, "instruction", None) or only
         if task is None:
             raise InputError(f"pass --instruction: the policy knows {known}")
         report = run.run(task, steps, fps, dry_run, log)
@@ -389,10 +395,41 @@ def deploy(
     for part in ("capture", "encode", "policy", "send", "total"):
         ms = summary[f"{part}_ms"]
         typer.echo(f"{part:8s} median {ms['median']:7.2f} ms  p95 {ms['p95']:7.2f} ms")
+    dry = " (dry run: nothing sent)" if dry_run else ""
     typer.echo(f"{summary['steps']} steps at {fps:g} Hz (budget {summary['budget_ms']:.1f} ms), "
                f"{summary['over_budget_fraction']:.0%} over budget, clamp acted on "
-               f"{summary['clamped_steps']}{' (dry run: nothing sent)' if dry_run else ''}")  # fmt: skip
+               f"{summary['clamped_steps']}{dry}")  # fmt: skip
     write_metrics(metrics, summary)
+
+
+@app.command()
+@clear_errors
+def score(
+    sheet: Annotated[
+        Path, typer.Argument(help="A CSV: task, condition, rollout, success[, steps, notes].")
+    ],
+    encoder: Annotated[str, typer.Option(help="The encoder of the policy that ran the rollouts.")],
+    seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
+    suite: Annotated[str, typer.Option(help="The name the report gives this testbed.")] = "so100",
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option(help="Replace an existing evaluation.")] = False,
+) -> None:
+    """Hand-scored rollouts of a real arm as an evaluation (the evaluate stage's episode table and
+    summary); list the suite in `report.scored` and the report shows it beside the simulations.
+    The same `rollout` index under a task and condition must be the same start for every encoder:
+    the report pairs episodes on it."""
+    from pipeline.eval.score_sheet import write_scored
+
+    out = out or Path("data/eval") / suite / encoder / str(seed)
+    summary = write_scored(sheet, encoder, seed, out, overwrite)
+    for condition, entry in summary["conditions"].items():
+        lo, hi = entry["ci95"]
+        typer.echo(f"{encoder} seed {seed} {condition:26s} success {entry['success']:.2f} "
+                   f"[{lo:.2f}, {hi:.2f}] over {entry['episodes']} rollouts")  # fmt: skip
+    typer.echo(f"-> {out}")
 
 
 @app.command("plots-template")
@@ -411,7 +448,9 @@ def plots_template(
 @app.command()
 @clear_errors
 def profile(
-    name: Annotated[str, typer.Argument(help="A packaged profile: tiny, libero, paper or pretraining-data.")],
+    name: Annotated[
+        str, typer.Argument(help="A packaged profile: tiny, libero, paper or pretraining-data.")
+    ],
     out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,
 ) -> None:

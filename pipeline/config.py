@@ -282,6 +282,9 @@ class ReportConfig:
     """Level of the bootstrap intervals (differences and chart whiskers)."""
     resamples: int = 2000
     """Bootstrap resamples of the episodes (within each task and condition)."""
+    scored: tuple[str, ...] = ()
+    """Suites of hand-scored rollouts (a real arm, `manirep score`) under data/eval/<suite>,
+    reported beside `sweep.suites` (they have no simulator, so no condition gallery)."""
 
     def __post_init__(self) -> None:
         if not self.reference:
@@ -290,6 +293,8 @@ class ReportConfig:
             raise InputError(f"confidence must be between 0 and 1, got {self.confidence}")
         if self.resamples < 100:
             raise InputError(f"resamples must be at least 100, got {self.resamples}")
+        if len(set(self.scored)) != len(self.scored):
+            raise InputError(f"scored suites repeat: {list(self.scored)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -338,6 +343,10 @@ class Params:
                 f"pretrain {unnamed}: name the suite whose demos train each slot model, "
                 f"e.g. `suite: {self.sweep.suites[0]}` (one of {sorted(self.render)})"
             )
+        simulated = set(self.report.scored) & set(self.sweep.suites)
+        if simulated:
+            raise InputError(f"report.scored {sorted(simulated)} are in sweep.suites: a suite is "
+                             "rolled out in simulation or scored by hand, not both")  # fmt: skip
         twice = sorted(set(self.render) & set(self.ingest))
         if twice:
             raise InputError(f"suites {twice} are under both `render:` and `ingest:`; keep one")

@@ -63,7 +63,7 @@ def generalization_table(
     return table
 
 
-SUITE_TITLES = {"metaworld": "MetaWorld", "libero": "LIBERO-90"}
+SUITE_TITLES = {"metaworld": "MetaWorld", "libero": "LIBERO-90", "so100": "SO-100 (real)"}
 
 
 def environment_table(
