@@ -288,7 +288,7 @@ def report(
     out.mkdir(parents=True, exist_ok=True)
     galleries = []
     for suite in cfg.sweep.suites:
-        source, conditions = cfg.demo_source(suite), cfg.for_suite(suite).evaluate.conditions
+        source, conditions = cfg.demo_source(suite), cfg.evaluate.in_suite(suite).conditions
         tasks = source.tasks or SUITES.get(suite).tasks()[:3]  # an ingest of every file: 3 shown
         settings = RenderSettings((source.cameras[0],), 128, 128, "fast")
         picture = out / f"{suite}-conditions.png"
@@ -722,8 +722,11 @@ def ingest_libero_command(
         if section is None:
             raise InputError(f"pass --src, or add an `ingest.libero` section to {params}")
     else:
-        section = IngestConfig(str(src), (), demos or 0, tuple(camera or ("agentview",)),
-                               (size, size), quality, segmentation, check_replay)  # type: ignore[arg-type]  # fmt: skip
+        section = IngestConfig(
+            src=str(src), demos_per_task=demos or 0, cameras=tuple(camera or ("agentview",)),
+            resolution=(size, size), quality=quality, segmentation=segmentation,  # type: ignore[arg-type]
+            check_replay=check_replay,
+        )
     settings = RenderSettings(section.cameras, *section.resolution, section.quality,
                               section.segmentation)  # fmt: skip
     report = ingest_libero(

@@ -60,6 +60,18 @@ PAPER_METAWORLD_TASKS: tuple[str, ...] = (
 )  # fmt: skip
 
 
+def check_store_layout(section: Any) -> None:
+    """A demo store section's frame size and Zarr chunking (render or ingest): positive sizes,
+    shards a whole number of chunks."""
+    if min(section.resolution) <= 0:
+        raise InputError(f"resolution must be positive, got {list(section.resolution)}")
+    if section.shard_frames % section.chunk_frames:
+        raise InputError(
+            f"shard_frames ({section.shard_frames}) must be a multiple of chunk_frames "
+            f"({section.chunk_frames})"
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
     """The render stage of one suite: scripted-expert demonstrations, rendered per camera."""
@@ -99,17 +111,11 @@ class RenderConfig:
         check_positive(self, positive)
         if self.post_success_steps < 0:
             raise InputError(f"post_success_steps must be >= 0, got {self.post_success_steps}")
-        if min(self.resolution) <= 0:
-            raise InputError(f"resolution must be positive, got {list(self.resolution)}")
+        check_store_layout(self)
         if not self.tasks:
             raise InputError("tasks must name at least one task")
         if len(set(self.tasks)) != len(self.tasks):
             raise InputError(f"tasks repeat: {list(self.tasks)}")
-        if self.shard_frames % self.chunk_frames:
-            raise InputError(
-                f"shard_frames ({self.shard_frames}) must be a multiple of chunk_frames "
-                f"({self.chunk_frames})"
-            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,13 +150,7 @@ class IngestConfig:
         if self.demos_per_task < 0:
             raise InputError(f"demos_per_task must be >= 0 (0: all), got {self.demos_per_task}")
         check_positive(self, ("chunk_frames", "shard_frames"))
-        if min(self.resolution) <= 0:
-            raise InputError(f"resolution must be positive, got {list(self.resolution)}")
-        if self.shard_frames % self.chunk_frames:
-            raise InputError(
-                f"shard_frames ({self.shard_frames}) must be a multiple of chunk_frames "
-                f"({self.chunk_frames})"
-            )
+        check_store_layout(self)
 
 
 @dataclasses.dataclass(frozen=True)

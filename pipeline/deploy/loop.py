@@ -108,12 +108,13 @@ class Deployment:
                 raise RunFailed(f"step {step}: the robot stopped answering ({error}); "
                                 f"{report.steps} steps were sent") from error  # fmt: skip
             t4 = time.perf_counter()
-            for part, seconds in zip(PARTS, (t1 - tick, t2 - t1, t3 - t2, t4 - t3), strict=True):
-                report.timings[part].append(seconds)
+            seconds = (t1 - tick, t2 - t1, t3 - t2, t4 - t3)
+            for part, spent in zip(PARTS, seconds, strict=True):
+                report.timings[part].append(spent)
             report.clamped += hit
             report.actions.append(target)
-            rows.append([step, *(round(s * 1e3, 3) for s in (t1 - tick, t2 - t1, t3 - t2, t4 - t3)),
-                         int(hit), *np.round(target, 5).tolist()])  # fmt: skip
+            rows.append([step, *(round(t * 1e3, 3) for t in seconds), int(hit),
+                         *np.round(target, 5).tolist()])  # fmt: skip
             if pace:
                 time.sleep(max(0.0, tick + 1.0 / fps - time.perf_counter()))
         if log is not None:

@@ -33,7 +33,7 @@ from pipeline.envs.conditions import build_condition
 from pipeline.envs.scenes import SceneSpec
 from pipeline.errors import OutputExistsError
 from pipeline.eval.actors import EXPERT, build_actor, demo_settings
-from pipeline.eval.metrics import summarize
+from pipeline.eval.metrics import write_evaluation
 from pipeline.eval.rollout import Actor, Episode, Job, run_rollouts
 from pipeline.eval.video import write_video
 from pipeline.eval.workers import start_hosts
@@ -185,10 +185,6 @@ def evaluate(
     for clip in sorted((parts / "videos").glob("*.mp4")):
         (out / "videos").mkdir(exist_ok=True)
         os.replace(clip, out / "videos" / clip.name)
-    table = [{**r, "encoder": encoder_name, "policy_seed": seed} for r in rows]
-    pq.write_table(pa.Table.from_pylist(table), out / "episodes.parquet")
-    summary = {"encoder": encoder_name, "seed": seed, "conditions": summarize(rows),
-               "timings": timings, "check": check}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    summary = write_evaluation(out, rows, encoder_name, seed, timings, check)
     shutil.rmtree(parts, ignore_errors=True)
     return summary

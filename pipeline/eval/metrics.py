@@ -6,10 +6,14 @@ An episode table is a list of rows with at least `task`, `condition` and `succes
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 
 def success_by_task(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
@@ -64,3 +68,17 @@ def across_seeds(summaries: list[dict[str, Any]]) -> dict[str, dict[str, float]]
         c: {"mean": float(np.mean(v)), "std": float(np.std(v)), "seeds": len(v)}
         for c, v in values.items()
     }
+
+
+def write_evaluation(
+    out: Path, rows: list[dict[str, Any]], encoder: str, seed: int, timings: dict, check: dict
+) -> dict[str, Any]:
+    """An evaluation's files, as the report reads them: `episodes.parquet` (the rows with the
+    encoder and policy seed) and `summary.json` (per-condition success); returns the summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    table = [{**r, "encoder": encoder, "policy_seed": seed} for r in rows]
+    pq.write_table(pa.Table.from_pylist(table), out / "episodes.parquet")
+    summary = {"encoder": encoder, "seed": seed, "conditions": summarize(rows),
+               "timings": timings, "check": check}  # fmt: skip
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

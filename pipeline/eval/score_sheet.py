@@ -10,15 +10,11 @@ and `success` (1/0, true/false, yes/no); `steps` and `notes` are optional.
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
 from pipeline.errors import InputError, MissingInputError, OutputExistsError
-from pipeline.eval.metrics import summarize
+from pipeline.eval.metrics import write_evaluation
 
 REQUIRED = ("task", "condition", "rollout", "success")
 OPTIONAL = ("steps", "notes")
@@ -82,10 +78,4 @@ def write_scored(sheet: Path, encoder: str, seed: int, out: Path, overwrite: boo
             f"{out} already holds an evaluation; pass --overwrite to replace it"
         )
     rows = read_sheet(sheet)
-    out.mkdir(parents=True, exist_ok=True)
-    table = [{**r, "encoder": encoder, "policy_seed": seed} for r in rows]
-    pq.write_table(pa.Table.from_pylist(table), out / "episodes.parquet")
-    summary = {"encoder": encoder, "seed": seed, "conditions": summarize(rows), "timings": {},
-               "check": {"scored_by_hand": sheet.name}}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+    return write_evaluation(out, rows, encoder, seed, {}, {"scored_by_hand": sheet.name})
