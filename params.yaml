@@ -86,7 +86,8 @@ pretrain:
     score_every: 400
 
 train:
-  history: 2
+  policy: baku      # act: LeRobot's ACT over the same tokens, with the keys under act:
+  history: 2        # history ... dropout: BAKU's network
   chunk: 10
   width: 192
   layers: 3
@@ -105,6 +106,22 @@ train:
   threads: 0
   launcher: python  # torchrun: `nproc` data-parallel processes (DDP)
   nproc: 1
+  act:              # ACT at BAKU's size here, executed as BAKU is (aggregated every step); paper profile: the study's ACT
+    chunk_size: 10
+    n_action_steps: 1
+    temporal_ensemble_coeff: 0.01
+    dim_model: 192
+    n_heads: 4
+    dim_feedforward: 768
+    feedforward_activation: relu
+    n_encoder_layers: 3
+    n_decoder_layers: 1
+    pre_norm: false
+    use_vae: true
+    latent_dim: 32
+    n_vae_encoder_layers: 2
+    dropout: 0.1
+    kl_weight: 10.0
 
 evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]

@@ -57,8 +57,35 @@ class Block(nn.Module):
         return x + self.mlp(self.norm2(x))
 
 
+def token_stats(
+    tokens: np.ndarray, frames: np.ndarray, shape: tuple[int, ...], min_std: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std (at least `min_std`) of `tokens[frames]` per view, token and dim, summed in
+    chunks so that large float16 stores are not copied: two (V, N, D) float64 tensors."""
+    mean = np.zeros(shape)
+    sq = np.zeros_like(mean)
+    for start in range(0, len(frames), 4096):
+        part = np.asarray(tokens[frames[start : start + 4096]], np.float64)
+        mean += part.sum(0)
+        sq += (part**2).sum(0)
+    mean /= len(frames)
+    std = np.sqrt(np.maximum(sq / len(frames) - mean**2, 0.0))
+    return torch.from_numpy(mean), torch.from_numpy(np.maximum(std, min_std))
+
+
+def masked_mse(
+    pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, count: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Mean squared error over valid (B, H, C) entries of (B, H, C, A) chunks; divided by `count`
+    valid entries when given (those of the whole batch, when this is one rank's slice)."""
+    err = ((pred - target) ** 2).mean(-1)
+    return (err * valid).sum() / (valid.sum() if count is None else count).clamp(min=1)
+
+
 class BakuPolicy(nn.Module):
     """(tokens, proprio, task embedding) -> chunks of normalised actions at every step."""
+
+    policy_type = "baku"
 
     def __init__(self, cfg: BakuConfig) -> None:
         super().__init__()
@@ -87,17 +114,10 @@ class BakuPolicy(nn.Module):
         self, tokens: np.ndarray, frames: np.ndarray, min_std: float = 1e-2
     ) -> None:
         """Standardise image tokens with the statistics of `tokens[frames]` ((T, V, N, D) tokens,
-        the training frames' indices), summed in chunks so large float16 stores are not copied."""
-        mean = np.zeros(tuple(self.token_mean.shape))
-        sq = np.zeros_like(mean)
-        for start in range(0, len(frames), 4096):
-            part = np.asarray(tokens[frames[start : start + 4096]], np.float64)
-            mean += part.sum(0)
-            sq += (part**2).sum(0)
-        mean /= len(frames)
-        std = np.sqrt(np.maximum(sq / len(frames) - mean**2, 0.0))
-        self.token_mean.copy_(torch.from_numpy(mean))
-        self.token_std.copy_(torch.from_numpy(np.maximum(std, min_std)))
+        the training frames' indices)."""
+        mean, std = token_stats(tokens, frames, tuple(self.token_mean.shape), min_std)
+        self.token_mean.copy_(mean)
+        self.token_std.copy_(std)
 
     def sequence(
         self, tokens: torch.Tensor | None, proprio: torch.Tensor, task: torch.Tensor
@@ -127,3 +147,8 @@ class BakuPolicy(nn.Module):
         action_at = action_at + self.cfg.step_tokens - 1
         out = self.head(x[:, action_at])  # (B, H, C*A)
         return out.view(*out.shape[:2], self.cfg.chunk, self.cfg.action_dim)
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Masked MSE of every step's chunk (divided by the whole batch's `valid_count` if given)."""
+        pred = self(batch.get("tokens"), batch["proprio"], batch["task"])
+        return masked_mse(pred, batch["target"], batch["valid"], batch.get("valid_count"))

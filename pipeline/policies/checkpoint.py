@@ -1,7 +1,8 @@
 """Policy checkpoints: safetensors weights + JSON config, normalisation and task embeddings.
 
     <dir>/model.safetensors   the network's tensors, plus "norm.*" stats and "task_embeddings"
-    <dir>/config.json         architecture, encoder attributes, instructions, training state
+    <dir>/config.json         policy type and architecture, encoder attributes, instructions,
+                              training state
 A checkpoint refuses a feature store of another kind, token shape or encoder, saying which.
 """
 
@@ -20,9 +21,8 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from pipeline.errors import InputError, MissingInputError
-from pipeline.policies.baku import BakuPolicy
-from pipeline.policies.config import BakuConfig
 from pipeline.policies.normalize import Normalizer
+from pipeline.policies.registry import build_policy
 
 CHECKPOINT_SCHEMA = "manirep.policy/1"
 
@@ -35,7 +35,7 @@ def _plain(value: Any) -> Any:
 class PolicyBundle:
     """A trained policy with what it needs to act: normalisers, task embeddings, its encoder."""
 
-    model: BakuPolicy
+    model: torch.nn.Module  # a network of pipeline.policies.registry
     proprio_norm: Normalizer
     action_norm: Normalizer
     instructions: list[str]
@@ -70,8 +70,9 @@ def save_checkpoint(
         tensors[f"norm.{name}.std"] = torch.from_numpy(norm.std)
     tensors["task_embeddings"] = torch.from_numpy(bundle.task_embeddings)
     save_file(tensors, str(tmp / "model.safetensors"))
-    config = {"schema": CHECKPOINT_SCHEMA, "policy": bundle.model.cfg.as_dict(),
-              "instructions": bundle.instructions, "encoder": bundle.encoder, "meta": bundle.meta}  # fmt: skip
+    config = {"schema": CHECKPOINT_SCHEMA, "policy_type": bundle.model.policy_type,
+              "policy": bundle.model.cfg.as_dict(), "instructions": bundle.instructions,
+              "encoder": bundle.encoder, "meta": bundle.meta}  # fmt: skip
     (tmp / "config.json").write_text(json.dumps(config, indent=2))
     if extra is not None:
         extra(tmp)
@@ -98,7 +99,8 @@ def load_checkpoint(path: str | Path) -> PolicyBundle:
             f"{path} has schema {config.get('schema')!r}, expected {CHECKPOINT_SCHEMA!r}"
         )
     tensors = load_file(str(path / "model.safetensors"))
-    model = BakuPolicy(BakuConfig(**config["policy"]))
+    # checkpoints from before ACT have no policy_type: they are BAKU's
+    model = build_policy(config.get("policy_type", "baku"), config["policy"])
     model.load_state_dict(
         {k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, strict=True
     )

@@ -1,16 +1,17 @@
-"""The policy's hyperparameters, each written once: architecture, optimisation, `train:`.
+"""The policies' hyperparameters, each written once: architectures, optimisation, `train:`.
 
-`BakuArch` (the network's shape) and `TrainSettings` (its optimisation) are the parts;
-`TrainConfig`, the flat `train:` section of params.yaml, is both plus the suite, the text model and
-the threads. `BakuConfig`, what the model and its checkpoint take, is `BakuArch` plus the shapes
-of the data; `pipeline.mapping.from_fields` builds it, and the trainer's `TrainSettings`, from the
-section without listing a field. Nothing here imports torch.
+`BakuArch` and `ActArch` (the networks' shapes) and `TrainSettings` (their optimisation) are the
+parts; `TrainConfig`, the `train:` section of params.yaml, is BAKU's keys flat (the older layout),
+`policy` (which network), `act:` (ACT's keys), plus the suite, the text model and the threads.
+`BakuConfig` and `ActConfig`, what a model and its checkpoint take, are an architecture plus the
+shapes of the data; `pipeline.mapping.from_fields` builds them, and the trainer's `TrainSettings`,
+from the section without listing a field. Nothing here imports torch.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
 
 from pipeline.errors import InputError
 from pipeline.mapping import check_positive
@@ -42,6 +43,67 @@ class BakuArch:
             raise InputError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
         if not 0 <= self.dropout < 1:
             raise InputError(f"dropout must be in [0, 1), got {self.dropout}")
+
+
+AGGREGATION_K = 0.01
+"""k in temporal aggregation's weight exp(-k i), i = 0 for the oldest chunk (ACT's value)."""
+
+
+@dataclass(frozen=True)
+class ActArch:
+    """ACT over frozen feature tokens, in LeRobot's `ACTConfig` names (paper's ACT table: 4 encoder
+    layers, 1 decoder layer, 8 heads, width 512, VAE latent 32 over 4 layers, chunk 100, no
+    temporal ensembling). It sees the current step only (ACT's `n_obs_steps` is 1)."""
+
+    chunk_size: int = 100
+    """C: future actions predicted per call."""
+    n_action_steps: int = 100
+    """Actions of a chunk executed before the next call (1 with temporal ensembling)."""
+    temporal_ensemble_coeff: float | None = None
+    """None: run `n_action_steps` of each chunk open loop; a number k: call every step and
+    average the chunks' predictions for now, weighted exp(-k i) (ACT's own value is 0.01)."""
+    dim_model: int = 512
+    """Transformer width."""
+    n_heads: int = 8
+    """Attention heads."""
+    dim_feedforward: int = 3200
+    """Feed-forward width of every transformer layer."""
+    feedforward_activation: Literal["relu", "gelu", "glu"] = "relu"
+    """Feed-forward activation."""
+    n_encoder_layers: int = 4
+    """Transformer encoder layers."""
+    n_decoder_layers: int = 1
+    """Transformer decoder layers (LeRobot's 1: the original code used only the first of 7)."""
+    pre_norm: bool = False
+    """Pre-norm transformer blocks."""
+    use_vae: bool = True
+    """Train with the variational objective (a CVAE encoder over the action chunk)."""
+    latent_dim: int = 32
+    """The VAE latent's size."""
+    n_vae_encoder_layers: int = 4
+    """Layers of the VAE's encoder."""
+    dropout: float = 0.1
+    """Dropout in the transformer layers."""
+    kl_weight: float = 10.0
+    """Weight of the KL term: loss = L1 + kl_weight * KL."""
+
+    def __post_init__(self) -> None:
+        check_positive(self, ("chunk_size", "n_action_steps", "dim_model", "n_heads",
+                              "dim_feedforward", "n_encoder_layers", "n_decoder_layers",
+                              "latent_dim", "n_vae_encoder_layers"))  # fmt: skip
+        if self.dim_model % self.n_heads:
+            raise InputError(f"act.dim_model ({self.dim_model}) must be a multiple of "
+                             f"act.n_heads ({self.n_heads})")  # fmt: skip
+        if self.n_action_steps > self.chunk_size:
+            raise InputError(f"act.n_action_steps ({self.n_action_steps}) must be at most "
+                             f"act.chunk_size ({self.chunk_size})")  # fmt: skip
+        if self.temporal_ensemble_coeff is not None and self.n_action_steps != 1:
+            raise InputError("act.temporal_ensemble_coeff needs act.n_action_steps 1 (a call every "
+                             f"step), got {self.n_action_steps}")  # fmt: skip
+        if not 0 <= self.dropout < 1:
+            raise InputError(f"act.dropout must be in [0, 1), got {self.dropout}")
+        if self.kl_weight < 0:
+            raise InputError(f"act.kl_weight must be >= 0, got {self.kl_weight}")
 
 
 @dataclass(frozen=True)
@@ -79,6 +141,11 @@ class TrainSettings:
 class TrainConfig(TrainSettings, BakuArch):
     """The train stage (`train:`): a BAKU-style policy per (encoder, seed), from cached features."""
 
+    policy: Literal["baku", "act"] = "baku"
+    """The network: `baku` (BAKU's transformer trunk and MLP head, the keys above; the study's
+    simulation policy) or `act` (LeRobot's ACT, the keys under `act:`; its real-robot policy)."""
+    act: ActArch = field(default_factory=ActArch)
+    """ACT's architecture, used when `policy: act`."""
     suite: str = "metaworld"
     """Suite whose demo and feature stores are used; set per stage by `--suite` (from
     `sweep.suites`). Written here (the older layout), it names the first of `sweep.suites`."""
@@ -124,6 +191,16 @@ class BakuConfig(BakuArch):
     """A: action dim."""
 
     @property
+    def ensemble_coeff(self) -> float | None:
+        """Temporal aggregation's k (BAKU aggregates when the evaluate section asks)."""
+        return AGGREGATION_K
+
+    @property
+    def replan_every(self) -> int:
+        """Steps between calls without aggregation: BAKU calls every step."""
+        return 1
+
+    @property
     def step_tokens(self) -> int:
         """Tokens per history step: V * N image tokens, proprio, action."""
         return self.views * self.tokens + 2
@@ -135,4 +212,48 @@ class BakuConfig(BakuArch):
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (a checkpoint's `policy`); `BakuConfig(**d)` reads it back."""
+        return asdict(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActConfig(ActArch):
+    """What the ACT network and its checkpoint take: its architecture and the data's shapes."""
+
+    kind: str
+    """global | dense | slots | blind."""
+    views: int
+    """V: camera views."""
+    tokens: int
+    """N: tokens per view (0 for blind)."""
+    token_dim: int
+    """D: token dim (0 for blind)."""
+    proprio_dim: int
+    """P: proprioception dim."""
+    text_dim: int
+    """E: instruction embedding dim."""
+    action_dim: int
+    """A: action dim."""
+
+    @property
+    def history(self) -> int:
+        """H: ACT sees the current step only."""
+        return 1
+
+    @property
+    def chunk(self) -> int:
+        """C, under the name the runner and the batches use."""
+        return self.chunk_size
+
+    @property
+    def ensemble_coeff(self) -> float | None:
+        """Temporal ensembling's k, or None for open-loop chunks."""
+        return self.temporal_ensemble_coeff
+
+    @property
+    def replan_every(self) -> int:
+        """Steps between calls: `n_action_steps`."""
+        return self.n_action_steps
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (a checkpoint's `policy`); `ActConfig(**d)` reads it back."""
         return asdict(self)

@@ -1,7 +1,7 @@
 """The train stage's wiring: resolve stores and paths, embed instructions, build and train.
 
-`blind` trains the same policy with the image tokens removed (proprio and task only), the
-baseline that says how much vision contributes.
+`train.policy` picks the network (BAKU or ACT). `blind` trains it with the image tokens removed
+(proprio and task only), the baseline that says how much vision contributes.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pipeline.config import Params
 from pipeline.demos.reader import DemoStore
 from pipeline.features.reader import FeatureStore
 from pipeline.mapping import from_fields
-from pipeline.policies.config import BakuConfig, TrainSettings
+from pipeline.policies.config import ActConfig, BakuConfig, TrainSettings
 from pipeline.policies.data import load_policy_data
 from pipeline.policies.text import embed_instructions
 from pipeline.policies.train import train_policy
@@ -64,8 +64,9 @@ def fit_policy(
     kind = BLIND if feature_store is None else feature_store.kind
     tokens, dim = (0, 0) if feature_store is None else feature_store.token_shape
     embeddings = embed_instructions(data.instructions, t.text_model)
+    config_class, keys = (BakuConfig, t) if t.policy == "baku" else (ActConfig, t.act)
     arch = from_fields(
-        BakuConfig, t, kind=kind, views=len(store.cameras), tokens=tokens, token_dim=dim,
+        config_class, keys, kind=kind, views=len(store.cameras), tokens=tokens, token_dim=dim,
         proprio_dim=data.proprio.shape[1], text_dim=embeddings.shape[1],
         action_dim=data.actions.shape[1],
     )  # fmt: skip
@@ -76,4 +77,10 @@ def fit_policy(
     )
     if dist.main:
         shutil.rmtree(work, ignore_errors=True)
-    return {"encoder": encoder, "seed": seed, "processes": dist.world, **metrics}
+    return {
+        "encoder": encoder,
+        "seed": seed,
+        "policy": t.policy,
+        "processes": dist.world,
+        **metrics,
+    }

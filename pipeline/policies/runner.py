@@ -1,8 +1,10 @@
 """Acting in closed loop: a history buffer and a chunk queue per environment, batched.
 
-At each step the policy predicts a chunk of C actions; the action executed at step t averages
-every prediction made for t by the chunks of steps t-C+1 .. t, weighted exp(-0.01 i) with i = 0
-for the oldest (the temporal aggregation of ACT and BAKU).
+With aggregation the policy predicts a chunk of C actions at each step; the action executed at
+step t averages every prediction made for t by the chunks of steps t-C+1 .. t, weighted
+exp(-k i) with i = 0 for the oldest (the temporal aggregation of ACT and BAKU; k is the policy's
+`ensemble_coeff`). Without it, a chunk's first `replan_every` actions run open loop before the
+next call (BAKU: 1, a call every step; ACT: its `n_action_steps`).
 Shape legend: B environments, E of them acting now, H history, V views, N tokens, D dim, P proprio, C chunk, A action.
 """
 
@@ -14,8 +16,6 @@ import torch
 from pipeline.errors import InputError, UnknownNameError
 from pipeline.policies.checkpoint import PolicyBundle
 
-AGGREGATION_K = 0.01
-
 
 class PolicyRunner:
     """Turns a `PolicyBundle` into `reset(n)` / `restart(envs)` / `act(tokens, proprio, ...)`.
@@ -26,7 +26,8 @@ class PolicyRunner:
     def __init__(self, bundle: PolicyBundle, aggregate: bool = True) -> None:
         self.bundle = bundle
         self.cfg = bundle.model.cfg
-        self.aggregate = aggregate
+        self.aggregate = aggregate and self.cfg.ensemble_coeff is not None
+        self.replan_every = 1 if self.aggregate else self.cfg.replan_every
         self._task_index = {text: i for i, text in enumerate(bundle.instructions)}
         self.reset(1)
 
@@ -39,6 +40,8 @@ class PolicyRunner:
             (n_envs, self.cfg.chunk, self.cfg.chunk, self.cfg.action_dim), np.float32
         )
         self._filled = np.zeros((n_envs, self.cfg.chunk), bool)  # which past chunks exist
+        self._plan = np.zeros((n_envs, self.cfg.chunk, self.cfg.action_dim), np.float32)
+        self._age = np.zeros(n_envs, np.int64)  # steps taken from the plan
         self._fresh = np.ones(n_envs, bool)  # no step taken yet in the current episode
 
     def restart(self, envs: list[int]) -> None:
@@ -90,26 +93,44 @@ class PolicyRunner:
             self._tokens = self._push(self._tokens, index, np.asarray(tokens, np.float32))
         norm = self.bundle.proprio_norm(np.asarray(proprio, np.float32))
         self._proprio = self._push(self._proprio, index, norm)
-        seen = self._tokens[index] if self._tokens is not None else None
-        with torch.inference_mode():
-            chunks = self.bundle.model(
-                torch.from_numpy(seen) if seen is not None else None,
-                torch.from_numpy(self._proprio[index]),
-                torch.from_numpy(self._task(instructions)),
-            )[:, -1].numpy()  # (E, C, A): the chunk of the current step
+        task = self._task(instructions)
+        if self.replan_every == 1:
+            action = self._next(self._predict(index, task), index)
+        else:
+            due = self._fresh[index] | (self._age[index] >= self.replan_every)
+            if due.any():
+                self._plan[index[due]], self._age[index[due]] = (
+                    self._predict(index[due], task[due]),
+                    0,
+                )
+            action = self._plan[index, self._age[index]]
+            self._age[index] += 1
         self._fresh[index] = False
-        return self.bundle.action_norm.inverse(self._next(chunks, index))
+        return self.bundle.action_norm.inverse(action)
+
+    def _predict(self, envs: np.ndarray, task: np.ndarray) -> np.ndarray:
+        """The chunk of the current step for `envs`, from their histories: (E, C, A)."""
+        seen = self._tokens[envs] if self._tokens is not None else None
+        with torch.inference_mode():
+            return self.bundle.model(
+                torch.from_numpy(seen) if seen is not None else None,
+                torch.from_numpy(self._proprio[envs]),
+                torch.from_numpy(task),
+            )[:, -1].numpy()
 
     def _next(self, chunk: np.ndarray, envs: np.ndarray) -> np.ndarray:
         """Push each env's newest chunk; return its (aggregated) normalised action now: (E, A)."""
         if not self.aggregate:
             return chunk[:, 0]
-        queue, filled = np.roll(self._chunks[envs], -1, axis=1), np.roll(self._filled[envs], -1, axis=1)
+        queue, filled = (
+            np.roll(self._chunks[envs], -1, axis=1),
+            np.roll(self._filled[envs], -1, axis=1),
+        )
         queue[:, -1], filled[:, -1] = chunk, True
         self._chunks[envs], self._filled[envs] = queue, filled
         c = self.cfg.chunk
         # the chunk made i steps ago (slot c-1-i) predicts now at its offset i
         ages = np.arange(c - 1, -1, -1)  # slot j was made ages[j] steps ago
         predictions = queue[:, np.arange(c), ages]  # (E, C, A), oldest first
-        weights = np.exp(-AGGREGATION_K * np.arange(c))[None, :] * filled  # oldest weight 1
+        weights = np.exp(-self.cfg.ensemble_coeff * np.arange(c))[None, :] * filled  # oldest 1
         return (predictions * weights[..., None]).sum(1) / weights.sum(1, keepdims=True)

@@ -1,4 +1,4 @@
-"""Train a BAKU-style policy from cached features: AdamW, resumable, held-out validation loss.
+"""Train a policy (BAKU or ACT) from cached features: AdamW, resumable, held-out validation loss.
 
 The run keeps `<work>/last/` (model and optimizer state) every `checkpoint_every` steps, resumes
 from it when the request is the same, and writes `<out>/policy/` (the final checkpoint) and
@@ -25,26 +25,17 @@ from tqdm.auto import tqdm
 
 from pipeline.encoders.safe_load import load_checkpoint_file, plain_state
 from pipeline.errors import OutputExistsError, RunFailed
-from pipeline.policies.baku import BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
-from pipeline.policies.config import BakuConfig, TrainSettings
+from pipeline.policies.config import ActConfig, BakuConfig, TrainSettings
 from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
 from pipeline.policies.normalize import Normalizer
-from pipeline.scale.distributed import Dist, ddp, shard
+from pipeline.policies.registry import policy_for
+from pipeline.scale.distributed import Dist, LossOf, ddp, shard
 from pipeline.storage import digest_json
 
 
 class NonFiniteLoss(RunFailed):
     """The training loss became NaN or infinite."""
-
-
-def masked_mse(
-    pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, count: torch.Tensor | None = None
-) -> torch.Tensor:
-    """Mean squared error over valid (B, H, C) entries of (B, H, C, A) chunks; divided by `count`
-    valid entries when given (those of the whole batch, when this is one rank's slice)."""
-    err = ((pred - target) ** 2).mean(-1)
-    return (err * valid).sum() / (valid.sum() if count is None else count).clamp(min=1)
 
 
 def learning_rate(step: int, s: TrainSettings) -> float:
@@ -55,8 +46,8 @@ def learning_rate(step: int, s: TrainSettings) -> float:
     return s.lr * 0.5 * (1 + math.cos(math.pi * progress))
 
 
-def evaluate_loss(model: BakuPolicy, sampler: BatchSampler, batch_size: int) -> float:
-    """Mean masked MSE over every window of `sampler` (the held-out episodes)."""
+def evaluate_loss(model: torch.nn.Module, sampler: BatchSampler, batch_size: int) -> float:
+    """The policy's loss over every window of `sampler` (the held-out episodes), in eval mode."""
     if len(sampler) == 0:
         return float("nan")
     model.eval()
@@ -66,9 +57,8 @@ def evaluate_loss(model: BakuPolicy, sampler: BatchSampler, batch_size: int) -> 
         for start in range(0, len(sampler), batch_size):
             b = sampler.batch(np.arange(start, min(start + batch_size, len(sampler))))
             b = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in b.items()}
-            pred = model(b.get("tokens"), b["proprio"], b["task"])
             n = b["valid"].sum().item()
-            total += masked_mse(pred, b["target"], b["valid"]).item() * n
+            total += model.loss(b).item() * n
             count += n
     model.train()
     return total / max(count, 1)
@@ -76,7 +66,7 @@ def evaluate_loss(model: BakuPolicy, sampler: BatchSampler, batch_size: int) -> 
 
 def train_policy(
     data: PolicyData,
-    arch: BakuConfig,
+    arch: BakuConfig | ActConfig,
     settings: TrainSettings,
     seed: int,
     task_embeddings: np.ndarray,
@@ -104,7 +94,7 @@ def train_policy(
         data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings
     )  # noqa: E731
     train_set, val_set = make(train_eps), make(val_eps)
-    model = BakuPolicy(arch)
+    model = policy_for(arch)
     if data.tokens is not None:
         model.fit_token_stats(data.tokens, frames)
     optim = torch.optim.AdamW(
@@ -123,7 +113,7 @@ def train_policy(
         work.mkdir(parents=True, exist_ok=True)
     dist.barrier()
     step, log = _resume(work, request, model, optim)
-    net = ddp(model, dist)
+    net = ddp(LossOf(model), dist)
     bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step",
                disable=not (progress and dist.main))  # fmt: skip
     wait = compute = 0.0
@@ -137,10 +127,11 @@ def train_policy(
             t1 = time.perf_counter()
             for group in optim.param_groups:
                 group["lr"] = learning_rate(step, settings)
-            count, part = batch["valid"].sum().to(dist.device), shard(batch, dist)
-            pred = net(part.get("tokens"), part["proprio"], part["task"])
+            part = shard(batch, dist)
+            part["valid_count"] = batch["valid"].sum().to(dist.device)
+            part["batch_total"] = settings.batch_size
             # DDP averages over ranks: scaled by the world, the slices' sums make the batch's mean
-            loss = masked_mse(pred, part["target"], part["valid"], count) * dist.world
+            loss = net(part) * dist.world
             optim.zero_grad(set_to_none=True)
             loss.backward()
             loss = dist.mean(loss)
@@ -198,7 +189,7 @@ def _save_last(
 
 
 def _resume(
-    out: Path, request: str, model: BakuPolicy, optim: torch.optim.Optimizer
+    out: Path, request: str, model: torch.nn.Module, optim: torch.optim.Optimizer
 ) -> tuple[int, list]:
     last = out / "last"
     if not (last / "config.json").is_file():

@@ -128,6 +128,7 @@ pretrain:
     log_every: 500
     score_every: 5000
 train:
+  policy: baku      # the study's simulation policy; act: its real-robot one (the keys under act:)
   history: 4
   chunk: 10
   width: 256
@@ -145,6 +146,22 @@ train:
   checkpoint_every: 2000
   text_model: all-MiniLM-L6-v2
   threads: 0
+  act:              # the study's ACT table (LeRobot's ACT): chunks of 100 run open loop
+    chunk_size: 100
+    n_action_steps: 100
+    temporal_ensemble_coeff: null
+    dim_model: 512
+    n_heads: 8
+    dim_feedforward: 3200
+    feedforward_activation: relu
+    n_encoder_layers: 4
+    n_decoder_layers: 1
+    pre_norm: false
+    use_vae: true
+    latent_dim: 32
+    n_vae_encoder_layers: 4
+    dropout: 0.1
+    kl_weight: 10.0
 evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
   episodes_per_task: 50

@@ -25,7 +25,7 @@ from pipeline.features.reader import FeatureStore
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.data import BatchSampler, load_policy_data
 from pipeline.policies.normalize import Normalizer
-from pipeline.policies.train import masked_mse
+from pipeline.policies.baku import masked_mse
 from pipeline.zoo import build_encoder
 
 CFG = RenderConfig(

@@ -11,10 +11,10 @@ import pytest
 from pipeline.config import EvalConfig, Params, TrainConfig
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import EncoderOptions
+from pipeline.envs.scenes import SceneSpec
 from pipeline.eval.actors import EXPERT, check_online_features, demo_settings
 from pipeline.eval.evaluate import evaluate, jobs_for
 from pipeline.eval.rollout import ExpertActor, run_rollouts
-from pipeline.envs.scenes import SceneSpec
 from pipeline.eval.workers import start_hosts
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
@@ -194,3 +194,23 @@ def test_missing_checkpoint_and_encoder_mismatch(tiny_store, trained, tmp_path):
             root / "p" / "policy",
             progress=False,
         )
+
+
+def test_an_act_policy_goes_through_the_same_evaluate_stage(tiny_store, trained, tmp_path):
+    """ACT, open loop over chunks of 4 run 3 at a time, in worker processes: same tables."""
+    from pipeline.policies.config import ActArch
+
+    params, root = trained
+    act = ActArch(chunk_size=4, n_action_steps=3, dim_model=32, n_heads=2, dim_feedforward=64,
+                  n_encoder_layers=1, n_vae_encoder_layers=1, latent_dim=8)  # fmt: skip
+    params = dataclasses.replace(
+        params, train=dataclasses.replace(params.train, policy="act", act=act),
+        evaluate=dataclasses.replace(EVAL, conditions=("id",), horizon=30, workers=2),
+    )  # fmt: skip
+    fit_policy(
+        params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", tmp_path / "p", progress=False
+    )
+    summary = evaluate(params, "efficientnet_lite0", 0, tmp_path / "e", tiny_store,
+                       tmp_path / "p" / "policy", progress=False)  # fmt: skip
+    assert summary["conditions"]["id"]["episodes"] == 4
+    assert (tmp_path / "e" / "episodes.parquet").is_file()

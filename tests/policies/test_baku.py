@@ -7,11 +7,10 @@ import pytest
 import torch
 
 from pipeline.errors import InputError
-from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.baku import BakuConfig, BakuPolicy, masked_mse
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
 from pipeline.policies.normalize import Normalizer
 from pipeline.policies.runner import PolicyRunner
-from pipeline.policies.train import masked_mse
 
 KINDS = {"global": (1, 32), "dense": (9, 16), "slots": (5, 24), "blind": (0, 0)}
 

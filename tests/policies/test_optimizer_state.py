@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pipeline.config import Params, TrainConfig
-from pipeline.policies import train as train_module
+from pipeline.policies.baku import BakuPolicy
 from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import fit_policy
 
@@ -32,7 +32,7 @@ def test_optimizer_file_loads_with_weights_only_and_resumes_exactly(
     params = Params(encoders={}, train=TRAIN)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     fit_policy(params, "blind", 0, tiny_store, None, whole, progress=False)
-    real, calls = train_module.masked_mse, {"n": 0}
+    real, calls = BakuPolicy.loss, {"n": 0}
 
     def dies_at_14(*args):
         calls["n"] += 1
@@ -40,14 +40,14 @@ def test_optimizer_file_loads_with_weights_only_and_resumes_exactly(
             raise KeyboardInterrupt
         return real(*args)
 
-    monkeypatch.setattr(train_module, "masked_mse", dies_at_14)
+    monkeypatch.setattr(BakuPolicy, "loss", dies_at_14)
     with pytest.raises(KeyboardInterrupt):
         fit_policy(params, "blind", 0, tiny_store, None, cut, progress=False)
     state = torch.load(tmp_path / ".cut.resume" / "last" / "optimizer.pt", weights_only=True)
     groups = state["optimizer"]["param_groups"]
     assert state["step"] == 10 and state["optimizer"]["state"] and plain(state)
     assert type(groups[0]["lr"]) is float
-    monkeypatch.setattr(train_module, "masked_mse", real)
+    monkeypatch.setattr(BakuPolicy, "loss", real)
     fit_policy(params, "blind", 0, tiny_store, None, cut, progress=False)
     a, b = load_checkpoint(whole / "policy").model, load_checkpoint(cut / "policy").model
     for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):

@@ -13,7 +13,10 @@ from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import EncoderOptions
 from pipeline.features.encode import encode_store
 from pipeline.policies import train as train_module
+from pipeline.policies.act import ActPolicy
+from pipeline.policies.baku import BakuPolicy
 from pipeline.policies.checkpoint import load_checkpoint
+from pipeline.policies.config import ActArch
 from pipeline.policies.fit import fit_policy
 from pipeline.policies.text import embed_instructions
 from pipeline.zoo import build_encoder
@@ -78,7 +81,7 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
     whole = tmp_path / "whole"
     fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, whole, progress=False)
     cut = tmp_path / "cut"
-    real = train_module.masked_mse
+    real = BakuPolicy.loss
     calls = {"n": 0}
 
     def dies_at_25(*args):
@@ -87,11 +90,11 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
             raise KeyboardInterrupt
         return real(*args)
 
-    monkeypatch.setattr(train_module, "masked_mse", dies_at_25)
+    monkeypatch.setattr(BakuPolicy, "loss", dies_at_25)
     with pytest.raises(KeyboardInterrupt):
         fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
     assert (tmp_path / ".cut.resume" / "last").exists() and not (cut / "policy").exists()
-    monkeypatch.setattr(train_module, "masked_mse", real)
+    monkeypatch.setattr(BakuPolicy, "loss", real)
     fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
     a, b = load_checkpoint(whole / "policy").model, load_checkpoint(cut / "policy").model
     for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
@@ -99,7 +102,7 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
 
 
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp_path, monkeypatch):
-    real = train_module.masked_mse
+    real = BakuPolicy.loss
     calls = {"n": 0}
 
     def nan_after_15(*args):
@@ -107,7 +110,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp
         value = real(*args)
         return value * float("nan") if calls["n"] > 16 else value
 
-    monkeypatch.setattr(train_module, "masked_mse", nan_after_15)
+    monkeypatch.setattr(BakuPolicy, "loss", nan_after_15)
     with pytest.raises(train_module.NonFiniteLoss, match="last good checkpoint"):
         fit_policy(
             params(), "efficientnet_lite0", 0, tiny_store, features, tmp_path / "n", progress=False
@@ -143,3 +146,40 @@ def test_instruction_embeddings_are_real_sentence_embeddings():
     assert e.shape == (3, 384)
     np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, rtol=1e-5)
     assert e[0] @ e[1] > e[0] @ e[2] + 0.2  # paraphrases are closer than other tasks
+
+
+ACT = ActArch(chunk_size=4, n_action_steps=1, temporal_ensemble_coeff=0.01, dim_model=32,
+              n_heads=2, dim_feedforward=64, n_encoder_layers=1, n_vae_encoder_layers=1,
+              latent_dim=8)  # fmt: skip
+
+
+def test_act_trains_through_the_same_stage_and_resumes_exactly(
+    tiny_store, features, tmp_path, monkeypatch
+):
+    """`train.policy: act` trains LeRobot's ACT from the same feature store; its VAE draws
+    depend on (seed, step) only, so an interrupted run resumes to the same weights."""
+    act = params(policy="act", act=ACT)
+    whole = tmp_path / "whole"
+    metrics = fit_policy(act, "efficientnet_lite0", 0, tiny_store, features, whole, progress=False)
+    assert metrics["policy"] == "act" and np.isfinite(metrics["val_loss"])
+    bundle = load_checkpoint(whole / "policy")
+    assert isinstance(bundle.model, ActPolicy) and bundle.model.cfg.chunk_size == 4
+    real, calls = ActPolicy.loss, {"n": 0}
+
+    def dies_at_14(*args):
+        calls["n"] += 1
+        if calls["n"] > 14 + 1:  # 14 train steps and one validation pass
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(ActPolicy, "loss", dies_at_14)
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        fit_policy(act, "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    monkeypatch.setattr(ActPolicy, "loss", real)
+    fit_policy(act, "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    b = load_checkpoint(cut / "policy").model
+    for (k, x), (_, y) in zip(
+        bundle.model.state_dict().items(), b.state_dict().items(), strict=True
+    ):
+        torch.testing.assert_close(x, y, msg=k)
