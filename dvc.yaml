@@ -326,6 +326,110 @@ stages:
     metrics:
       - data/metrics/eval/${item.suite}/blind/${item.seed}.json
 
+  train_act:   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
+    matrix:
+      suite: ${sweep.suites}
+      encoder: ${sweep.act_encoders}
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/train.py --policy-type act --suite ${item.suite} --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --features data/features/${item.suite}/${item.encoder}.zarr
+      --out data/models/policy/${item.suite}/${item.encoder}+act/${item.seed}
+      --metrics data/metrics/train/${item.suite}/${item.encoder}+act/${item.seed}.json
+    deps:
+      - stages/train.py
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/encoders/__init__.py
+      - pipeline/encoders/base.py
+      - pipeline/encoders/safe_load.py
+      - pipeline/encoders/weights.py
+      - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/config.py
+      - pipeline/storage.py
+      - data/demos/${item.suite}
+      - data/features/${item.suite}/${item.encoder}.zarr
+    params:
+      - train
+    outs:
+      - data/models/policy/${item.suite}/${item.encoder}+act/${item.seed}/policy
+    plots:
+      - data/models/policy/${item.suite}/${item.encoder}+act/${item.seed}/log.csv:
+          x: step
+          y: train_loss
+    metrics:
+      - data/metrics/train/${item.suite}/${item.encoder}+act/${item.seed}.json
+
+  evaluate_act:   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
+    matrix:
+      suite: ${sweep.suites}
+      encoder: ${sweep.act_encoders}
+      seed: ${sweep.seeds}
+    cmd: >-
+      python stages/evaluate.py --policy-type act --suite ${item.suite} --encoder ${item.encoder} --seed ${item.seed}
+      --demos data/demos/${item.suite}
+      --out data/eval/${item.suite}/${item.encoder}+act/${item.seed}
+      --metrics data/metrics/eval/${item.suite}/${item.encoder}+act/${item.seed}.json
+    deps:
+      - stages/evaluate.py
+      - pipeline/encoders
+      - pipeline/envs
+      - pipeline/eval
+      - pipeline/features
+      - pipeline/policies
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/demos/__init__.py
+      - pipeline/demos/reader.py
+      - pipeline/demos/schema.py
+      - pipeline/demos/windows.py
+      - pipeline/errors.py
+      - pipeline/scale/__init__.py
+      - pipeline/scale/distributed.py
+      - pipeline/scale/ray_cluster.py
+      - pipeline/scale/ray_rollouts.py
+      - pipeline/integrity.py
+      - pipeline/mapping.py
+      - pipeline/registry.py
+      - pipeline/seeding.py
+      - pipeline/slots/__init__.py
+      - pipeline/slots/augment.py
+      - pipeline/slots/checkpoint.py
+      - pipeline/slots/config.py
+      - pipeline/slots/data.py
+      - pipeline/slots/dinosaur.py
+      - pipeline/slots/encoders.py
+      - pipeline/slots/released.py
+      - pipeline/slots/slot_attention.py
+      - pipeline/slots/videosaur.py
+      - pipeline/storage.py
+      - pipeline/zoo.py
+      - data/demos/${item.suite}
+      - data/features/${item.suite}/${item.encoder}.zarr
+      - data/models/policy/${item.suite}/${item.encoder}+act/${item.seed}/policy
+    params:
+      - evaluate
+    outs:
+      - data/eval/${item.suite}/${item.encoder}+act/${item.seed}
+    metrics:
+      - data/metrics/eval/${item.suite}/${item.encoder}+act/${item.seed}.json
+
   report:
     cmd: >-
       python stages/report.py --evals data/eval --out data/report

@@ -43,6 +43,7 @@ sweep:
   suites: [metaworld]   # one render.<suite> or ingest.<suite> section each
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
+  act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).

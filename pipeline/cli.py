@@ -7,11 +7,15 @@ import sys
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
-from typing import Annotated, Any
+from dataclasses import replace
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from pipeline.errors import InputError, OutputExistsError, RunFailed
+
+if TYPE_CHECKING:
+    from pipeline.config import Params
 
 app = typer.Typer(
     help="manirep: which visual representation (global, dense, slots) makes manipulation policies "
@@ -28,6 +32,11 @@ SuiteOption = Annotated[
     typer.Option(help="A suite of `sweep.suites` [default: its first]; dvc.yaml gives each."),
 ]
 MetricsOption = Annotated[Path | None, typer.Option(help="Where to write the run's metrics JSON.")]
+PolicyTypeOption = Annotated[
+    str | None,
+    typer.Option(help="The network, baku or act [default: `train.policy`]; another than baku is "
+                      "the report's row <encoder>+<policy>, under that name in the default paths."),
+]  # fmt: skip
 ProgressOption = Annotated[bool, typer.Option(help="Show a progress bar.")]
 
 
@@ -162,6 +171,16 @@ def encode(
     write_metrics(metrics, summary.as_dict())
 
 
+def with_policy(cfg: Params, policy_type: str | None) -> Params:
+    """`cfg` with `train.policy` set to `policy_type` (checked as the params file's would be)."""
+    if policy_type is None:
+        return cfg
+    from pipeline.config import TrainConfig, from_mapping, to_mapping
+
+    section = {**to_mapping(cfg.train), "policy": policy_type}
+    return replace(cfg, train=from_mapping(TrainConfig, section, where="--policy-type"))
+
+
 @app.command()
 @clear_errors
 def train(
@@ -176,13 +195,14 @@ def train(
     ] = None,
     out: Annotated[
         Path | None,
-        typer.Option(help="Output folder [default: data/models/policy/<suite>/<encoder>/<seed>]."),
+        typer.Option(help="Output folder [default: data/models/policy/<suite>/<row>/<seed>]."),
     ] = None,
+    policy_type: PolicyTypeOption = None,
     metrics: MetricsOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing trained policy.")] = False,
     progress: ProgressOption = True,
 ) -> None:
-    """Train a BAKU-style policy from cached features (resumes an interrupted run).
+    """Train a policy (BAKU, or LeRobot's ACT) from cached features (resumes an interrupted run).
 
     With `train.launcher: torchrun` this command starts itself again under torchrun with
     `train.nproc` data-parallel processes; rank 0 writes the policy, log and metrics."""
@@ -190,7 +210,7 @@ def train(
     from pipeline.policies.fit import fit_policy
     from pipeline.scale.distributed import check_world, init_from_env, relaunch, under_torchrun
 
-    cfg = load_params(params).for_suite(suite)
+    cfg = with_policy(load_params(params).for_suite(suite), policy_type)
     if cfg.train.launcher == "torchrun" and not under_torchrun():
         check_world(cfg.train.nproc, cfg.train.batch_size)
         raise typer.Exit(relaunch(cfg.train.nproc, sys.argv))
@@ -198,8 +218,8 @@ def train(
     result = fit_policy(cfg, encoder, seed, demos, features, out, overwrite, progress, dist)
     if not dist.main:
         return
-    typer.echo(f"{encoder} seed {seed}: train loss {result['train_loss']:.4f}, val loss "
-               f"{result['val_loss']:.4f}, {result['samples_per_second']:.0f} samples/s")  # fmt: skip
+    typer.echo(f"{encoder} ({result['policy']}) seed {seed}: train loss {result['train_loss']:.4f}, "
+               f"val loss {result['val_loss']:.4f}, {result['samples_per_second']:.0f} samples/s")  # fmt: skip
     write_metrics(metrics, result)
 
 
@@ -218,8 +238,9 @@ def evaluate(
     ] = None,
     out: Annotated[
         Path | None,
-        typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
+        typer.Option(help="Output folder [default: data/eval/<suite>/<row>/<seed>]."),
     ] = None,
+    policy_type: PolicyTypeOption = None,
     metrics: MetricsOption = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing evaluation.")] = False,
     progress: ProgressOption = True,
@@ -227,9 +248,11 @@ def evaluate(
     """Roll a trained policy out in the live simulator under every condition of `evaluate`."""
     from pipeline.config import load_params
     from pipeline.eval.evaluate import evaluate as run_evaluation
+    from pipeline.policies.fit import row_label
 
-    cfg = load_params(params).for_suite(suite)
-    out = out or Path("data/eval") / cfg.evaluate.suite / encoder / str(seed)
+    cfg = with_policy(load_params(params).for_suite(suite), policy_type)
+    row = row_label(encoder, cfg.train.policy)
+    out = out or Path("data/eval") / cfg.evaluate.suite / row / str(seed)
     summary = run_evaluation(cfg, encoder, seed, out, demos, policy, overwrite, progress)
     for condition, entry in summary["conditions"].items():
         lo, hi = entry["ci95"]

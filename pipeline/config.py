@@ -260,6 +260,9 @@ class SweepConfig:
     """Encoders (names under `encoders:`) to train policies on."""
     seeds: tuple[int, ...] = (0,)
     """Training seeds; one policy each per encoder (and for the blind baseline)."""
+    act_encoders: tuple[str, ...] = ()
+    """Encoders of `encoders` whose policies are also trained with ACT (`train.act`) beside
+    BAKU, per suite and seed; the report's rows `<encoder>+act`, compared with `<encoder>`."""
 
     def __post_init__(self) -> None:
         if len(set(self.seeds)) != len(self.seeds) or len(set(self.encoders)) != len(self.encoders):
@@ -270,6 +273,10 @@ class SweepConfig:
             raise InputError("seeds must name at least one seed")
         if not self.suites or len(set(self.suites)) != len(self.suites):
             raise InputError(f"suites must be non-empty and not repeat: {list(self.suites)}")
+        outside = [e for e in self.act_encoders if e not in self.encoders]
+        if outside or len(set(self.act_encoders)) != len(self.act_encoders):
+            raise InputError(f"act_encoders must be encoders of sweep.encoders "
+                             f"{list(self.encoders)}, each once; got {list(self.act_encoders)}")  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,6 +350,9 @@ class Params:
                 f"pretrain {unnamed}: name the suite whose demos train each slot model, "
                 f"e.g. `suite: {self.sweep.suites[0]}` (one of {sorted(self.render)})"
             )
+        if self.sweep.act_encoders and self.train.policy != "baku":
+            raise InputError(f"sweep.act_encoders trains ACT beside BAKU, so train.policy must be "
+                             f"baku; got {self.train.policy!r}")  # fmt: skip
         simulated = set(self.report.scored) & set(self.sweep.suites)
         if simulated:
             raise InputError(f"report.scored {sorted(simulated)} are in sweep.suites: a suite is "

@@ -108,6 +108,29 @@ def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
         assert f"evaluate@{suite}-efficientnet_lite0-0" in listed
         assert f"encode_slots@{suite}-dinosaur" in listed
     assert "pretrain@dinosaur" in listed and "report" in listed
+    assert not any(name.startswith(("train_act@", "evaluate_act@")) for name in listed)
+
+
+def test_act_encoders_add_act_stages_beside_bakus(tmp_path):
+    from tests.conftest import REPO
+
+    both = yaml.safe_load((REPO / "params.yaml").read_text())
+    both["sweep"].update(encoders=["efficientnet_lite0", "kmeans_slots"], seeds=[0, 1],
+                         act_encoders=["kmeans_slots"])  # fmt: skip
+    listed = stage_names(tmp_path, both)
+    assert {"train_act@metaworld-kmeans_slots-1", "evaluate_act@metaworld-kmeans_slots-0",
+            "train@metaworld-kmeans_slots-1"} <= set(listed)  # fmt: skip
+    assert "train_act@metaworld-efficientnet_lite0-0" not in listed
+
+
+@pytest.mark.parametrize("sweep,train,match", [
+    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["resnet50"]}, {}, "act_encoders must be"),
+    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["efficientnet_lite0"]}, {"policy": "act"},
+     "train.policy must be baku"),
+])  # fmt: skip
+def test_act_encoders_are_checked(sweep, train, match):
+    with pytest.raises(ConfigError, match=match):
+        params(sweep=sweep, train=train, encoders={"efficientnet_lite0": {}})
 
 
 def test_the_paper_profile_ingests_libero_90(tmp_path):

@@ -98,7 +98,8 @@ def build_actor(
     suite = params.evaluate.suite
     # an unknown encoder name fails here, listing the known ones, before any checkpoint is read
     family, options = params.encoder_options(encoder_name) if encoder_name != BLIND else ("", None)
-    bundle = load_checkpoint(policy or policy_dir(suite, encoder_name, seed) / "policy")
+    folder = policy or policy_dir(suite, encoder_name, seed, params.train.policy) / "policy"
+    bundle = load_checkpoint(folder)
     runner = PolicyRunner(bundle, aggregate=params.evaluate.aggregate)
     if encoder_name == BLIND:
         return PolicyActor(runner, None, demos.cameras), {}

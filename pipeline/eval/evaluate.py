@@ -38,7 +38,7 @@ from pipeline.eval.rollout import Actor, Episode, Job, run_rollouts
 from pipeline.eval.video import write_video
 from pipeline.eval.workers import start_hosts
 from pipeline.mapping import to_mapping
-from pipeline.policies.fit import BLIND, policy_dir
+from pipeline.policies.fit import BLIND, policy_dir, row_label
 from pipeline.seeding import seed_for
 from pipeline.storage import digest_json
 
@@ -61,7 +61,8 @@ def evaluation_request(
     if encoder_name not in (EXPERT, BLIND):
         request["options"] = to_mapping(params.encoder_options(encoder_name)[1])
     if encoder_name != EXPERT:
-        folder = policy or policy_dir(params.evaluate.suite, encoder_name, seed) / "policy"
+        folder = policy or policy_dir(params.evaluate.suite, encoder_name, seed,
+                                      params.train.policy) / "policy"  # fmt: skip
         request["policy"] = [
             hashlib.sha256((folder / name).read_bytes()).hexdigest()
             for name in ("config.json", "model.safetensors")
@@ -185,6 +186,8 @@ def evaluate(
     for clip in sorted((parts / "videos").glob("*.mp4")):
         (out / "videos").mkdir(exist_ok=True)
         os.replace(clip, out / "videos" / clip.name)
-    summary = write_evaluation(out, rows, encoder_name, seed, timings, check)
+    runner = getattr(actor, "runner", None)
+    network = runner.bundle.model.policy_type if runner is not None else "baku"
+    summary = write_evaluation(out, rows, row_label(encoder_name, network), seed, timings, check)
     shutil.rmtree(parts, ignore_errors=True)
     return summary

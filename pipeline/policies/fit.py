@@ -26,9 +26,15 @@ from pipeline.scale.distributed import Dist
 BLIND = "blind"
 
 
-def policy_dir(suite: str, encoder: str, seed: int) -> Path:
-    """Where the train stage writes the policy of (encoder, seed)."""
-    return Path("data/models/policy") / suite / encoder / str(seed)
+def row_label(encoder: str, policy: str = "baku") -> str:
+    """The report's row of an encoder's policies: the encoder's name for BAKU (the study's
+    simulation policy), `<encoder>+<policy>` for another network (`efficientnet_lite0+act`)."""
+    return encoder if policy == "baku" else f"{encoder}+{policy}"
+
+
+def policy_dir(suite: str, encoder: str, seed: int, policy: str = "baku") -> Path:
+    """Where the train stage writes the `policy` network of (encoder, seed)."""
+    return Path("data/models/policy") / suite / row_label(encoder, policy) / str(seed)
 
 
 def fit_policy(
@@ -55,7 +61,7 @@ def fit_policy(
         feature_store = FeatureStore(features or Path("data/features") / t.suite / f"{encoder}.zarr",
                                      expect_encoder={"name": family}, expect_source=store.fingerprint)  # fmt: skip
     data = load_policy_data(store, feature_store)
-    out = out or policy_dir(t.suite, encoder, seed)
+    out = out or policy_dir(t.suite, encoder, seed, t.policy)
     if overwrite and out.exists() and dist.main:
         shutil.rmtree(out)
     dist.barrier()

@@ -52,6 +52,7 @@ sweep:
   encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
              dinosaur_star, videosaur_star]
   seeds: [0, 1, 2]
+  act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
 # DINOSAUR* and VIDEOSAUR*: slot attention over frozen DINOv2 ViT-B/14, retrained on robot video
 # with the paper's settings (its table of pre-training configurations). Without `sources` they
 # train on the rendered demonstrations; the paper's robot mixture is LeRobot-format datasets:

@@ -50,6 +50,7 @@ sweep:
   suites: [metaworld, libero]   # one render.<suite> or ingest.<suite> section each
   encoders: [videosaur_dinov2, videosaur_bridge, videosaur_fractal, videosaur_droid, videosaur_mixture]
   seeds: [0, 1, 2]
+  act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
 # VIDEOSAUR* with the paper's pre-training settings; only the training video differs.
 pretrain:
   videosaur_bridge: &videosaur

@@ -11,7 +11,7 @@ ingest: {}
 encoders:
   efficientnet_lite0: {image_size: 32}
 encode: {batch_size: 16}
-sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0]}
+sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0], act_encoders: [efficientnet_lite0]}
 train:
   steps: 5
   batch_size: 8
@@ -24,6 +24,7 @@ train:
   eval_every: 5
   checkpoint_every: 5
   val_fraction: 0.0
+  act: {chunk_size: 4, n_action_steps: 2, dim_model: 32, n_heads: 2, dim_feedforward: 64, n_encoder_layers: 1, n_vae_encoder_layers: 1, latent_dim: 8}
 evaluate:
   conditions: [id]
   episodes_per_task: 1
