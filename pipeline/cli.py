@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from functools import wraps
 from pathlib import Path
-from dataclasses import replace
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
