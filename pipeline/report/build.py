@@ -27,6 +27,7 @@ from pipeline.report.paired import (
     comparison_metrics,
     difference_markdown,
     load_episodes,
+    policy_comparisons,
     success_intervals,
 )
 from pipeline.report.plots import bar_chart, difference_chart
@@ -81,6 +82,33 @@ def _intervals(
     return columns, tasks
 
 
+def _policy_section(
+    suite: str, episodes: dict[str, list[dict]], columns: list[str], out: Path,
+    settings: ReportConfig,
+) -> tuple[list[str], list[str], list[Path], dict[str, Any]]:
+    """Each other network against BAKU on the same representation: rows `<encoder>+<policy>`
+    minus `<encoder>` on paired episodes (nothing when no encoder has both)."""
+    md: list[str] = []
+    body: list[str] = []
+    charts: list[Path] = []
+    metrics: dict[str, Any] = {}
+    name, level = SUITE_TITLES.get(suite, suite), settings.confidence
+    for policy, table in policy_comparisons(episodes, level, settings.resamples).items():
+        title = (f"{name}: {policy.upper()} minus BAKU on the same representation, on paired "
+                 f"episodes ({level:.0%} paired bootstrap interval)")  # fmt: skip
+        note = (f"Success of the {policy.upper()} policy minus the BAKU policy trained on the same "
+                f"frozen features [interval]; P = P({policy.upper()} > BAKU) + 0.5 P(tie); bold: "
+                "the interval excludes 0.")  # fmt: skip
+        table_md = difference_markdown(table, columns)
+        charts.append(difference_chart(table, columns, out / f"{suite}-{policy}-vs-baku.png",
+                                       "BAKU", level))  # fmt: skip
+        md += [f"## {title}", "", note, "", table_md, ""]
+        body += [f"<h2>{html.escape(title)}</h2>", f"<p>{html.escape(note)}</p>",
+                 _md_to_html_table(table_md)]  # fmt: skip
+        metrics[policy] = comparison_metrics(table)
+    return md, body, charts, metrics
+
+
 def _suite_section(
     suite: str, root: Path, out: Path, settings: ReportConfig
 ) -> tuple[list[str], list[str], list[Path], dict[str, Any]]:
@@ -116,19 +144,26 @@ def _suite_section(
         paired_html = [f"<p>{html.escape(note)}</p>", _md_to_html_table(table_md)]
     general_title = f"{name}: generalization (mean ± std over seeds)"
     tasks_title = f"{name}: in-distribution success per task"
+    policy_md, policy_html, policy_charts, by_policy = _policy_section(
+        suite, episodes, columns, out, settings
+    )
+    charts += policy_charts
     md = ["", f"## {general_title}", "", markdown(general, columns), "", f"## {heading}", "",
-          *paired_md, "", f"## {tasks_title}", "", markdown(tasks, task_names), ""]  # fmt: skip
+          *paired_md, "", *policy_md, f"## {tasks_title}", "", markdown(tasks, task_names), ""]  # fmt: skip
     body = [
         f"<h2>{html.escape(general_title)}</h2>",
         _md_to_html_table(markdown(general, columns)),
         f"<h2>{html.escape(heading)}</h2>",
         *paired_html,
+        *policy_html,
         f"<h2>{html.escape(tasks_title)}</h2>",
         _md_to_html_table(markdown(tasks, task_names)),
     ]
     metrics: dict[str, Any] = {
         encoder: {c: round(v[0], 4) for c, v in row.items()} for encoder, row in general.items()
     }
+    if by_policy:
+        metrics["difference_vs_baku"] = by_policy
     metrics["difference_vs_reference"] = {"reference": ref, "confidence": level} | (
         {"skipped": "no episodes of the reference"} if paired is None
         else {"encoders": comparison_metrics(paired)}

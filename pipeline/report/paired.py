@@ -212,6 +212,20 @@ def compare_to_reference(
     }
 
 
+def policy_comparisons(
+    episodes: dict[str, list[dict[str, Any]]], confidence: float, resamples: int
+) -> dict[str, dict[str, dict[str, Comparison]]]:
+    """policy -> encoder -> column -> row `<encoder>+<policy>` minus row `<encoder>` (BAKU) on
+    paired episodes, for every encoder evaluated with both networks."""
+    found: dict[str, dict[str, dict[str, Comparison]]] = defaultdict(dict)
+    for row, rows in sorted(episodes.items()):
+        encoder, _, policy = row.rpartition("+")
+        if encoder and encoder in episodes:
+            pairs = pair_up(row, rows, encoder, episodes[encoder])
+            found[policy][encoder] = paired_differences(pairs, confidence, resamples)
+    return dict(found)
+
+
 def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[str]) -> str:
     """A Markdown table of `difference [lo, hi]; P=p` cells, bold where the interval excludes 0."""
 

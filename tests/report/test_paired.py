@@ -132,3 +132,21 @@ def test_report_builds_the_difference_table(tmp_path):
     assert (
         "No episodes of the reference encoder blind" in (tmp_path / "r2" / "report.md").read_text()
     )
+
+
+def test_the_report_compares_act_with_baku_on_each_representation(tmp_path):
+    """Rows `<encoder>+act` get their own table: ACT minus BAKU on the same features, paired."""
+    root = tmp_path / "eval"
+    for row, cutoff in [("global", 3), ("global+act", 8), ("slots", 9), ("slots+act", 9)]:
+        write_eval(root, row, 0, rows(row, lambda t, c, s, i, k=cutoff: i < k, seeds=(0,)))
+    settings = ReportConfig(reference="global", resamples=200)
+    metrics = build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    act = metrics["metaworld"]["difference_vs_baku"]["act"]
+    assert set(act) == {"global", "slots"}
+    assert act["global"]["ID"]["difference"] == pytest.approx(0.5) and act["global"]["ID"]["lo"] > 0
+    assert act["slots"]["Overall"]["difference"] == 0.0
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "## MetaWorld: ACT minus BAKU on the same representation" in md
+    assert "| global | **+0.50 [" in md
+    assert (tmp_path / "report" / "metaworld-act-vs-baku.png").is_file()
+    assert "global+act" in metrics["metaworld"]  # also a row of the tables, against the reference
