@@ -1,0 +1,64 @@
+"""The LeRobot policy plugin: `lerobot-train --policy.type=manirep_act` on an exported dataset
+with feature columns, then the trained policy acting through LeRobot's own interface."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from pipeline.demos.reader import DemoStore
+from pipeline.features.reader import FeatureStore
+from pipeline.lerobot.export import export_lerobot
+from tests.lerobot.test_roundtrip import TOKENS, fake_features
+
+SMALL = ["--policy.chunk_size=4", "--policy.n_action_steps=4", "--policy.dim_model=32",
+         "--policy.n_heads=2", "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1",
+         "--policy.n_vae_encoder_layers=1", "--policy.latent_dim=8"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def dataset(tiny_store, tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("plugin")
+    features = fake_features(DemoStore(tiny_store), folder / "fake.zarr")
+    return export_lerobot(tiny_store, folder / "with_features", features=features)
+
+
+def lerobot_train(dataset: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
+    command = Path(sys.executable).with_name("lerobot-train")
+    return subprocess.run(
+        [str(command), "--policy.type=manirep_act", f"--dataset.repo_id=manirep/{dataset.name}",
+         f"--dataset.root={dataset}", "--dataset.video_backend=pyav", "--steps=3",
+         "--batch_size=4", "--num_workers=0", "--save_freq=3", "--log_freq=1",
+         f"--output_dir={out}", "--policy.device=cpu", "--policy.push_to_hub=false",
+         "--wandb.enable=false", *SMALL, *extra],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+
+
+def test_lerobot_train_trains_the_plugin_policy_on_feature_columns(dataset, tmp_path):
+    from lerobot_policy_manirep.modeling_manirep_act import ManirepActPolicy
+
+    out = tmp_path / "run"
+    done = lerobot_train(dataset, out)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    saved = out / "checkpoints" / "000003" / "pretrained_model"
+    assert (saved / "model.safetensors").is_file()
+    policy = ManirepActPolicy.from_pretrained(saved)
+    assert policy.model.cfg.kind == "slots" and policy.model.cfg.views == 2
+    cameras = FeatureStore(dataset.parent / "fake.zarr").cameras
+    batch = {f"observation.features.{c}": torch.randn(2, *TOKENS) for c in cameras}
+    batch["observation.state"] = torch.randn(2, policy.config.robot_state_feature.shape[0])
+    batch["task"] = ["press the button", "open the drawer"]
+    first = policy.select_action(batch)
+    assert first.shape == (2, policy.config.action_feature.shape[0]) and len(policy._queue) == 3
+
+
+def test_a_dataset_without_feature_columns_is_refused_by_name(tiny_store, tmp_path):
+    plain = export_lerobot(tiny_store, tmp_path / "plain")
+    done = lerobot_train(plain, tmp_path / "run")
+    assert done.returncode != 0
+    assert "observation.features.<camera>" in done.stdout + done.stderr
