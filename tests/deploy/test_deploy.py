@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -19,21 +20,26 @@ from pipeline.encoders.base import EncoderOptions
 from pipeline.errors import InputError
 from pipeline.features.encode import encode_store
 from pipeline.policies.checkpoint import load_checkpoint
+from pipeline.policies.config import ActArch
 from pipeline.policies.fit import fit_policy
+from pipeline.policies.registry import POLICIES
 from pipeline.policies.runner import PolicyRunner
 from pipeline.zoo import build_encoder
 
 OPTIONS = EncoderOptions(image_size=64)
+ACT = ActArch(chunk_size=4, n_action_steps=2, dim_model=32, n_heads=2, dim_feedforward=64,
+              n_encoder_layers=1, n_vae_encoder_layers=1, latent_dim=8)  # fmt: skip
 TRAIN = TrainConfig(steps=10, batch_size=16, width=32, layers=1, heads=2, head_hidden=32,
-                    eval_every=10, checkpoint_every=10, history=2, chunk=4)  # fmt: skip
+                    eval_every=10, checkpoint_every=10, history=2, chunk=4, act=ACT)  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def trained(tiny_store, tmp_path_factory):
+@pytest.fixture(scope="module", params=POLICIES.names())
+def trained(tiny_store, tmp_path_factory, request):
     root = tmp_path_factory.mktemp("deploy")
     encode_store(DemoStore(tiny_store), build_encoder("efficientnet_lite0", OPTIONS), OPTIONS,
                  root / "f.zarr", progress=False)  # fmt: skip
-    params = Params(encoders={"efficientnet_lite0": OPTIONS, "kmeans_slots": OPTIONS}, train=TRAIN)
+    train = dataclasses.replace(TRAIN, policy=request.param)
+    params = Params(encoders={"efficientnet_lite0": OPTIONS, "kmeans_slots": OPTIONS}, train=train)
     fit_policy(params, "efficientnet_lite0", 0, tiny_store, root / "f.zarr", root / "p",
                progress=False)  # fmt: skip
     return params, root / "p" / "policy"
