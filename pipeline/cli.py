@@ -172,13 +172,15 @@ def encode(
 
 
 def with_policy(cfg: Params, policy_type: str | None) -> Params:
-    """`cfg` with `train.policy` set to `policy_type` (checked as the params file's would be)."""
+    """`cfg` with `train.policy` set to `policy_type` (checked as the params file's would be), for
+    a command that trains or evaluates that one network (so `sweep.act_encoders` is left out)."""
     if policy_type is None:
         return cfg
     from pipeline.config import TrainConfig, from_mapping, to_mapping
 
     section = {**to_mapping(cfg.train), "policy": policy_type}
-    return replace(cfg, train=from_mapping(TrainConfig, section, where="--policy-type"))
+    train = from_mapping(TrainConfig, section, where="--policy-type")
+    return replace(cfg, train=train, sweep=replace(cfg.sweep, act_encoders=()))
 
 
 @app.command()

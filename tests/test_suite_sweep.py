@@ -151,3 +151,15 @@ def test_the_pretraining_data_profile_runs_each_model_in_both_suites(tmp_path):
         assert f"pretrain@{model}" in listed and f"encode_slots@libero-{model}" in listed
         assert f"evaluate@metaworld-{model}-2" in listed
     assert "encode@libero-videosaur_dinov2" in listed  # the released model, by its encoder
+
+
+def test_policy_type_on_the_command_line_overrides_train_policy(tmp_path):
+    """The train_act stage's `--policy-type act` with `sweep.act_encoders` set in params.yaml."""
+    from pipeline.cli import with_policy
+
+    base = params(sweep={"encoders": ["efficientnet_lite0"], "act_encoders": ["efficientnet_lite0"]},
+                  encoders={"efficientnet_lite0": {}})  # fmt: skip
+    assert with_policy(base, "act").train.policy == "act"
+    assert with_policy(base, None) is base
+    with pytest.raises(ConfigError, match="--policy-type"):
+        with_policy(base, "diffusion")
