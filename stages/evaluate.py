@@ -1,4 +1,4 @@
-"""DVC stage `evaluate@<encoder>-<seed>`: live rollouts of a trained policy under every condition."""
+"""DVC stages `evaluate@<suite>-<encoder>-<seed>`, `evaluate_act@...`: live rollouts."""
 
 import sys
 

@@ -1,4 +1,4 @@
-"""DVC stage `train@<encoder>-<seed>`: a BAKU-style policy from cached features."""
+"""DVC stages `train@<suite>-<encoder>-<seed>`, `train_act@...`: BAKU or ACT from features."""
 
 import sys
 
