@@ -22,10 +22,9 @@ from pipeline.demos.render import render_demos
 from pipeline.encoders.base import EncoderOptions
 from pipeline.features.encode import encode_store
 from pipeline.features.reader import FeatureStore
-from pipeline.policies.baku import BakuConfig, BakuPolicy
+from pipeline.policies.baku import BakuConfig, BakuPolicy, masked_mse
 from pipeline.policies.data import BatchSampler, load_policy_data
 from pipeline.policies.normalize import Normalizer
-from pipeline.policies.baku import masked_mse
 from pipeline.zoo import build_encoder
 
 CFG = RenderConfig(
