@@ -258,7 +258,7 @@ def evaluate(
     summary = run_evaluation(cfg, encoder, seed, out, demos, policy, overwrite, progress)
     for condition, entry in summary["conditions"].items():
         lo, hi = entry["ci95"]
-        typer.echo(f"{encoder} seed {seed} {condition:26s} success {entry['success']:.2f} "
+        typer.echo(f"{summary['encoder']} seed {seed} {condition:26s} success {entry['success']:.2f} "
                    f"[{lo:.2f}, {hi:.2f}] over {entry['episodes']} episodes")  # fmt: skip
     write_metrics(metrics, {k: summary[k] for k in ("encoder", "seed", "conditions", "check")})
 
