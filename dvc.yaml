@@ -454,7 +454,7 @@ stages:
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
       - data/eval
-      - data/models/slots       # the slot models' mask galleries
+      - data/models             # the slot models' mask galleries (data/models/slots: none without pretrain:)
     params:
       - evaluate        # its conditions, per suite
       - sweep.suites

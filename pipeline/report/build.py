@@ -100,8 +100,9 @@ def _policy_section(
                 f"frozen features [interval]; P = P({policy.upper()} > BAKU) + 0.5 P(tie); bold: "
                 "the interval excludes 0.")  # fmt: skip
         table_md = difference_markdown(table, columns)
-        charts.append(difference_chart(table, columns, out / f"{suite}-{policy}-vs-baku.png",
-                                       "BAKU", level))  # fmt: skip
+        chart = out / f"{suite}-{policy}-vs-baku.png"
+        subject = f"{name}: {policy.upper()}'s success"
+        charts.append(difference_chart(table, columns, chart, "BAKU", level, subject))
         md += [f"## {title}", "", note, "", table_md, ""]
         body += [f"<h2>{html.escape(title)}</h2>", f"<p>{html.escape(note)}</p>",
                  _md_to_html_table(table_md)]  # fmt: skip

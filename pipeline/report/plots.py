@@ -77,9 +77,10 @@ def difference_chart(
     out: Path,
     reference: str,
     confidence: float = 0.95,
+    subject: str = "Success",
 ) -> Path:
     """One panel per column: a horizontal bar per encoder (its success minus the reference's on
-    paired episodes) with the paired interval as whiskers."""
+    paired episodes) with the paired interval as whiskers; `subject` names what is compared."""
     encoders = list(table)
     fig, axes = plt.subplots(
         1, len(columns), figsize=(1.6 + 2.4 * len(columns), 1.8 + 0.35 * len(encoders)),
@@ -99,7 +100,7 @@ def difference_chart(
         ax.set_xlabel("Δ success", fontsize=8)
     axes[0][0].set_yticks(y, encoders, fontsize=8)
     axes[0][0].invert_yaxis()
-    title = f"Success minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
+    title = f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
     # wrapped to the figure's width (about 13 characters an inch at 9 pt): one column is narrow
     fig.suptitle(textwrap.fill(title, width=int(13 * fig.get_figwidth())), fontsize=9)
     return _save(fig, out)
