@@ -16,13 +16,14 @@ P proprio, E text dim, W model width, C chunk, A action.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import torch
 from torch import nn
 
-from pipeline.policies.config import ActConfig
+from pipeline.policies.config import ActArch, ActConfig
 
 __all__ = ["ActConfig", "ActPolicy"]
 
@@ -65,10 +66,7 @@ def lerobot_config(cfg: ActConfig):  # noqa: ANN201 (lerobot's ACTConfig, import
     if cfg.kind != "blind":
         h, w = view_grid(cfg.kind, cfg.tokens)
         inputs[IMAGE] = PolicyFeature(FeatureType.VISUAL, (cfg.token_dim, h, cfg.views * w))
-    arch = {f: getattr(cfg, f) for f in ("chunk_size", "n_action_steps", "temporal_ensemble_coeff",
-            "dim_model", "n_heads", "dim_feedforward", "feedforward_activation", "n_encoder_layers",
-            "n_decoder_layers", "pre_norm", "use_vae", "latent_dim", "n_vae_encoder_layers",
-            "dropout", "kl_weight")}  # fmt: skip
+    arch = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(ActArch)}  # LeRobot's names
     return LeRobotACTConfig(
         input_features=inputs,
         output_features={ACTION: PolicyFeature(FeatureType.ACTION, (cfg.action_dim,))},

@@ -8,6 +8,7 @@ Shape legend: B batch, V views (token columns), N tokens, D dim, P state, E text
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from typing import Any
 
@@ -26,7 +27,7 @@ def network_config(config: ManirepActConfig, text_dim: int) -> ActConfig:
     """manirep's `ActConfig` for the dataset's shapes and the plugin's ACT settings."""
     features = config.token_features
     tokens, dim = next(iter(features.values())).shape
-    arch = {name: getattr(config, name) for name in ActArch.__dataclass_fields__}
+    arch = {f.name: getattr(config, f.name) for f in dataclasses.fields(ActArch)}
     shapes = {"proprio_dim": config.robot_state_feature.shape[0], "text_dim": text_dim,
               "action_dim": config.action_feature.shape[0]}  # fmt: skip
     return ActConfig(kind=config.kind_of(tokens), views=len(features), tokens=tokens,
