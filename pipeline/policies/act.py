@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from pipeline.policies.config import ActArch, ActConfig
+from pipeline.policies.normalize import token_stats
 
 __all__ = ["ActConfig", "ActPolicy"]
 
@@ -100,8 +101,6 @@ class ActPolicy(nn.Module):
         self, tokens: np.ndarray, frames: np.ndarray, min_std: float = 1e-2
     ) -> None:
         """Standardise image tokens with the statistics of `tokens[frames]` (as BAKU's)."""
-        from pipeline.policies.baku import token_stats
-
         mean, std = token_stats(tokens, frames, tuple(self.token_mean.shape), min_std)
         self.token_mean.copy_(mean)
         self.token_std.copy_(std)

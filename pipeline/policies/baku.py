@@ -18,6 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pipeline.policies.config import BakuConfig
+from pipeline.policies.normalize import token_stats
 
 __all__ = ["BakuConfig", "BakuPolicy"]
 
@@ -55,22 +56,6 @@ class Block(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x + self.attn(self.norm1(x))
         return x + self.mlp(self.norm2(x))
-
-
-def token_stats(
-    tokens: np.ndarray, frames: np.ndarray, shape: tuple[int, ...], min_std: float
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and std (at least `min_std`) of `tokens[frames]` per view, token and dim, summed in
-    chunks so that large float16 stores are not copied: two (V, N, D) float64 tensors."""
-    mean = np.zeros(shape)
-    sq = np.zeros_like(mean)
-    for start in range(0, len(frames), 4096):
-        part = np.asarray(tokens[frames[start : start + 4096]], np.float64)
-        mean += part.sum(0)
-        sq += (part**2).sum(0)
-    mean /= len(frames)
-    std = np.sqrt(np.maximum(sq / len(frames) - mean**2, 0.0))
-    return torch.from_numpy(mean), torch.from_numpy(np.maximum(std, min_std))
 
 
 def masked_mse(

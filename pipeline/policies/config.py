@@ -172,8 +172,8 @@ class TrainConfig(TrainSettings, BakuArch):
 
 
 @dataclass(frozen=True, kw_only=True)
-class BakuConfig(BakuArch):
-    """What the policy network and its checkpoint take: the architecture and the data's shapes."""
+class DataShapes:
+    """The data's shapes, which every policy network's config adds to its architecture."""
 
     kind: str
     """global | dense | slots | blind."""
@@ -189,6 +189,15 @@ class BakuConfig(BakuArch):
     """E: instruction embedding dim."""
     action_dim: int
     """A: action dim."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (a checkpoint's `policy`); `<Config>(**d)` reads it back."""
+        return asdict(self)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BakuConfig(DataShapes, BakuArch):
+    """What the policy network and its checkpoint take: the architecture and the data's shapes."""
 
     @property
     def ensemble_coeff(self) -> float | None:
@@ -210,29 +219,10 @@ class BakuConfig(BakuArch):
         """L: the task token and H steps."""
         return 1 + self.history * self.step_tokens
 
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready (a checkpoint's `policy`); `BakuConfig(**d)` reads it back."""
-        return asdict(self)
-
 
 @dataclass(frozen=True, kw_only=True)
-class ActConfig(ActArch):
+class ActConfig(DataShapes, ActArch):
     """What the ACT network and its checkpoint take: its architecture and the data's shapes."""
-
-    kind: str
-    """global | dense | slots | blind."""
-    views: int
-    """V: camera views."""
-    tokens: int
-    """N: tokens per view (0 for blind)."""
-    token_dim: int
-    """D: token dim (0 for blind)."""
-    proprio_dim: int
-    """P: proprioception dim."""
-    text_dim: int
-    """E: instruction embedding dim."""
-    action_dim: int
-    """A: action dim."""
 
     @property
     def history(self) -> int:
@@ -253,7 +243,3 @@ class ActConfig(ActArch):
     def replan_every(self) -> int:
         """Steps between calls: `n_action_steps`."""
         return self.n_action_steps
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready (a checkpoint's `policy`); `ActConfig(**d)` reads it back."""
-        return asdict(self)

@@ -11,6 +11,7 @@ from pipeline.policies.baku import BakuConfig, BakuPolicy, masked_mse
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint, save_checkpoint
 from pipeline.policies.normalize import Normalizer
 from pipeline.policies.runner import PolicyRunner
+from tests.policies.test_policies import bundle_for
 
 KINDS = {"global": (1, 32), "dense": (9, 16), "slots": (5, 24), "blind": (0, 0)}
 
@@ -72,24 +73,6 @@ def test_later_steps_cannot_change_earlier_outputs(kind):
     changed = model(tokens2, proprio2, task)
     torch.testing.assert_close(changed[:, :-1], base[:, :-1])
     assert not torch.allclose(changed[:, -1], base[:, -1])
-
-
-def bundle_for(cfg: BakuConfig) -> PolicyBundle:
-    torch.manual_seed(0)
-    return PolicyBundle(
-        BakuPolicy(cfg).eval(),
-        Normalizer(np.zeros(4, np.float32), np.ones(4, np.float32)),
-        Normalizer(np.full(3, 0.5, np.float32), np.full(3, 2.0, np.float32)),
-        ["open the drawer", "press the button"],
-        np.random.default_rng(0).normal(size=(2, 8)).astype(np.float32),
-        {
-            "name": "enc",
-            "kind": cfg.kind,
-            "token_shape": [cfg.tokens, cfg.token_dim],
-            "weights_sha256": "abc",
-        },
-        {"step": 1},
-    )
 
 
 @pytest.mark.parametrize("kind", list(KINDS))

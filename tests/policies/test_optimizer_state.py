@@ -10,6 +10,7 @@ from pipeline.config import Params, TrainConfig
 from pipeline.policies.baku import BakuPolicy
 from pipeline.policies.checkpoint import load_checkpoint
 from pipeline.policies.fit import fit_policy
+from tests.policies.interrupt import interrupt_after
 
 # a numpy learning rate (as a sweep over np.logspace gives) puts numpy scalars in AdamW's groups
 TRAIN = TrainConfig(steps=20, batch_size=16, width=32, layers=1, heads=2, head_hidden=32,
@@ -32,15 +33,9 @@ def test_optimizer_file_loads_with_weights_only_and_resumes_exactly(
     params = Params(encoders={}, train=TRAIN)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     fit_policy(params, "blind", 0, tiny_store, None, whole, progress=False)
-    real, calls = BakuPolicy.loss, {"n": 0}
-
-    def dies_at_14(*args):
-        calls["n"] += 1
-        if calls["n"] > 14 + 1:  # 14 train steps and one validation pass
-            raise KeyboardInterrupt
-        return real(*args)
-
-    monkeypatch.setattr(BakuPolicy, "loss", dies_at_14)
+    real = BakuPolicy.loss
+    # 14 train steps and one validation pass
+    monkeypatch.setattr(BakuPolicy, "loss", interrupt_after(real, 14 + 1))
     with pytest.raises(KeyboardInterrupt):
         fit_policy(params, "blind", 0, tiny_store, None, cut, progress=False)
     state = torch.load(tmp_path / ".cut.resume" / "last" / "optimizer.pt", weights_only=True)

@@ -20,6 +20,7 @@ from pipeline.policies.config import ActArch
 from pipeline.policies.fit import fit_policy
 from pipeline.policies.text import embed_instructions
 from pipeline.zoo import build_encoder
+from tests.policies.interrupt import interrupt_after
 
 OPTIONS = EncoderOptions(image_size=64)
 TRAIN = TrainConfig(
@@ -82,15 +83,8 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
     fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, whole, progress=False)
     cut = tmp_path / "cut"
     real = BakuPolicy.loss
-    calls = {"n": 0}
-
-    def dies_at_25(*args):
-        calls["n"] += 1
-        if calls["n"] > 25 + 3 * 1:  # 25 train steps plus two validation passes so far
-            raise KeyboardInterrupt
-        return real(*args)
-
-    monkeypatch.setattr(BakuPolicy, "loss", dies_at_25)
+    # 25 train steps plus the validation passes so far
+    monkeypatch.setattr(BakuPolicy, "loss", interrupt_after(real, 25 + 3 * 1))
     with pytest.raises(KeyboardInterrupt):
         fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
     assert (tmp_path / ".cut.resume" / "last").exists() and not (cut / "policy").exists()
@@ -164,15 +158,9 @@ def test_act_trains_through_the_same_stage_and_resumes_exactly(
     assert metrics["policy"] == "act" and np.isfinite(metrics["val_loss"])
     bundle = load_checkpoint(whole / "policy")
     assert isinstance(bundle.model, ActPolicy) and bundle.model.cfg.chunk_size == 4
-    real, calls = ActPolicy.loss, {"n": 0}
-
-    def dies_at_14(*args):
-        calls["n"] += 1
-        if calls["n"] > 14 + 1:  # 14 train steps and one validation pass
-            raise KeyboardInterrupt
-        return real(*args)
-
-    monkeypatch.setattr(ActPolicy, "loss", dies_at_14)
+    real = ActPolicy.loss
+    # 14 train steps and one validation pass
+    monkeypatch.setattr(ActPolicy, "loss", interrupt_after(real, 14 + 1))
     cut = tmp_path / "cut"
     with pytest.raises(KeyboardInterrupt):
         fit_policy(act, "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
