@@ -435,7 +435,7 @@ def score(
     ],
     encoder: Annotated[str, typer.Option(help="The encoder of the policy that ran the rollouts.")],
     seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
-    suite: Annotated[str, typer.Option(help="The name the report gives this testbed.")] = "so100",
+    suite: Annotated[str, typer.Option(help="The name the report gives this testbed.")] = "so100_real",
     out: Annotated[
         Path | None,
         typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
@@ -474,7 +474,7 @@ def plots_template(
 @clear_errors
 def profile(
     name: Annotated[
-        str, typer.Argument(help="A packaged profile: tiny, libero, paper or pretraining-data.")
+        str, typer.Argument(help="A packaged profile: tiny, libero, so100, paper or pretraining-data.")
     ],
     out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,

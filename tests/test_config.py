@@ -14,10 +14,11 @@ from pipeline.config import (
     load_params,
     to_mapping,
 )
+from pipeline.profiles import profile_names
 from tests.conftest import REPO
 
 
-@pytest.mark.parametrize("name", ["tiny", "paper", "libero", "pretraining-data"])
+@pytest.mark.parametrize("name", profile_names())
 def test_packaged_profiles_load(name):
     from pipeline.profiles import profile_path
 
@@ -30,7 +31,7 @@ def test_every_configured_encoder_is_registered():
     from pipeline.profiles import profile_path
     from pipeline.zoo import encoder_names
 
-    profiles = [profile_path(name) for name in ("paper", "tiny", "libero", "pretraining-data")]
+    profiles = [profile_path(name) for name in profile_names()]
     for path in (REPO / "params.yaml", *profiles):
         assert set(load_params(path).encoders) <= set(encoder_names()), path
 

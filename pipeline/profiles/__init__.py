@@ -1,7 +1,7 @@
 """Packaged parameter profiles: `tiny` (every stage for real in minutes), `libero` (the default
-comparison on LIBERO-90), `paper` (the study's protocol, for machines with GPUs and hub access) and
-`pretraining-data` (its slot pretraining-data ablation). The repository's params.yaml is the
-default."""
+comparison on LIBERO-90), `so100` (ACT beside BAKU on the simulated SO-100 bench), `paper` (the
+study's protocol, for machines with GPUs and hub access) and `pretraining-data` (its slot
+pretraining-data ablation). The repository's params.yaml is the default."""
 
 from __future__ import annotations
 

@@ -63,7 +63,8 @@ def generalization_table(
     return table
 
 
-SUITE_TITLES = {"metaworld": "MetaWorld", "libero": "LIBERO-90", "so100": "SO-100 (real)"}
+SUITE_TITLES = {"metaworld": "MetaWorld", "libero": "LIBERO-90", "so100": "SO-100 (sim)",
+                "so100_real": "SO-100 (real)"}  # fmt: skip
 
 
 def environment_table(

@@ -28,20 +28,20 @@ def test_scored_rollouts_land_in_the_report_beside_each_other(tmp_path):
     runner = CliRunner()
     for encoder, wins in (("resnet50", 1), ("videosaur_star", 3)):
         sheet(tmp_path / f"{encoder}.csv", wins)
-        out = tmp_path / "eval" / "so100" / encoder / "0"
+        out = tmp_path / "eval" / "so100_real" / encoder / "0"
         result = runner.invoke(app, ["score", str(tmp_path / f"{encoder}.csv"), "--encoder",
                                      encoder, "--out", str(out)])  # fmt: skip
         assert result.exit_code == 0, result.output
         assert "lighting" in result.output and "over 6 rollouts" in result.output
-    summary = json.loads((tmp_path / "eval/so100/resnet50/0/summary.json").read_text())
+    summary = json.loads((tmp_path / "eval/so100_real/resnet50/0/summary.json").read_text())
     assert summary["conditions"]["id"]["success"] == pytest.approx(1 / 3)
     again = runner.invoke(app, ["score", str(tmp_path / "resnet50.csv"), "--encoder", "resnet50",
-                                "--out", str(tmp_path / "eval/so100/resnet50/0")])  # fmt: skip
+                                "--out", str(tmp_path / "eval/so100_real/resnet50/0")])  # fmt: skip
     assert again.exit_code == 2 and "--overwrite" in again.output
-    metrics = build_report({"so100": tmp_path / "eval" / "so100"}, tmp_path / "report", [],
-                           "real", settings=from_mapping(Params, {"report": {
-                               "reference": "resnet50"}}).report)  # fmt: skip
-    diff = metrics["so100"]["difference_vs_reference"]["encoders"]["videosaur_star"]
+    evals = {"so100_real": tmp_path / "eval" / "so100_real"}
+    settings = from_mapping(Params, {"report": {"reference": "resnet50"}}).report
+    metrics = build_report(evals, tmp_path / "report", [], "real", settings=settings)
+    diff = metrics["so100_real"]["difference_vs_reference"]["encoders"]["videosaur_star"]
     assert diff["ID"]["difference"] == pytest.approx(2 / 3, abs=1e-4)  # paired per rollout
     assert diff["ID"]["episodes"] == 6
     assert "| encoder | SO-100 (real) |" in (tmp_path / "report" / "report.md").read_text()
