@@ -85,6 +85,14 @@ def test_yaml_syntax_error_names_file_line_and_column(tmp_path):
     assert "Traceback" not in result.output and result.exception.__class__ is SystemExit
 
 
+def test_a_key_given_twice_is_refused_with_both_lines(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("train:\n  steps: 5\nevaluate: {}\ntrain:\n  steps: 9\n")
+    result = runner.invoke(app, ["render", "-p", str(params), "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2
+    assert f"{params}:4:" in result.output and "'train' given twice (first on line 1)" in result.output
+
+
 def test_unexpected_errors_keep_their_traceback(tmp_path, monkeypatch):
     """Only the project's own errors become one-line messages; a bug's ValueError propagates."""
     import pipeline.envs

@@ -51,45 +51,6 @@ sweep:
 pretrain: {}
 
 train:
-  dinosaur:
-    model: dinosaur
-    suite: libero             # trained on the LIBERO demos
-    image_size: 160
-    n_slots: 8
-    target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
-    steps: 6400               # the masks keep sharpening to about 5,000 steps
-    schedule_steps: 100000   # a nearly constant rate: with decay to 0 the masks never split
-    batch_size: 32
-    lr: 0.0004
-    warmup_steps: 100
-    crop_views: 4             # random crops per episode move the scene: slots bind less by position
-    crop_min_scale: 0.5
-    log_every: 50
-    score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
-  videosaur:
-    model: videosaur
-    suite: libero
-    image_size: 160
-    n_slots: 8
-    decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
-    featrec_weight: 1.0       # the scene is nearly static frame to frame: feature reconstruction carries the grouping
-    target_norm: patch
-    image_steps: 2000         # single frames first (as DINOSAUR): from scratch on clips the masks bind on some seeds only
-    steps: 5000               # then 3,000 steps on clips
-    clip_lr: 0.0001           # the clip phase's rate: at 4e-4 the temporal loss undoes the grouping
-    predictor_norm: true      # the slots handed to the next frame keep one scale: without it they grew ~18 a frame
-    schedule_steps: 100000
-    batch_size: 16            # clips of 3 frames (48 single frames in the image phase)
-    lr: 0.0004
-    warmup_steps: 100
-    clip_len: 3
-    frame_step: 2
-    crop_views: 4
-    crop_min_scale: 0.5
-    log_every: 50
-    score_every: 400
-
-train:
   policy: baku      # act: LeRobot's ACT over the same tokens, with the keys under act:
   history: 2
   chunk: 10
