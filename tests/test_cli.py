@@ -90,7 +90,8 @@ def test_a_key_given_twice_is_refused_with_both_lines(tmp_path):
     params.write_text("train:\n  steps: 5\nevaluate: {}\ntrain:\n  steps: 9\n")
     result = runner.invoke(app, ["render", "-p", str(params), "--out", str(tmp_path / "s")])
     assert result.exit_code == 2
-    assert f"{params}:4:" in result.output and "'train' given twice (first on line 1)" in result.output
+    assert f"{params}:4:" in result.output
+    assert "'train' given twice (first on line 1)" in result.output
 
 
 def test_unexpected_errors_keep_their_traceback(tmp_path, monkeypatch):
