@@ -119,3 +119,42 @@ def test_actions_outside_the_unit_box_are_clipped(bowl_env):
     bowl_env.reset(2)
     unit = bowl_env.step(np.array([1.0, 0.0, 0.0, 0.0])).state[:3]
     np.testing.assert_allclose(big, unit)
+
+
+@pytest.fixture(scope="module")
+def so100_store(tmp_path_factory):
+    from pipeline.config import RenderConfig
+    from pipeline.demos.render import render_demos
+
+    cfg = RenderConfig(tasks=("lift-cube", "cube-on-square"), demos_per_task=1,
+                       cameras=("side", "front"), resolution=(32, 40), segmentation=True,
+                       horizon=150, chunk_frames=16, shard_frames=64)  # fmt: skip
+    out = tmp_path_factory.mktemp("demos") / "so100"
+    render_demos("so100", cfg, out, progress=False)
+    return out
+
+
+def test_the_render_stage_writes_so100_demonstrations(so100_store):
+    from pipeline.demos.reader import DemoStore
+
+    store = DemoStore(so100_store)
+    assert store.tasks == ("lift-cube", "cube-on-square") and bool(store.episodes["success"].all())
+    assert store.array("frames/side").shape[1:] == (32, 40, 3)
+    assert store.array("action").shape[1:] == (ACTION_DIM,)
+    assert store.array("proprio").shape[1:] == (PROPRIO_DIM,)
+    assert store.attrs["instructions"]["cube-on-square"] == "put the red cube on the green square"
+    assert store.attrs["entities"]["cube-on-square"][:5] == [
+        "background", "table", "robot", "cube", "target"]  # fmt: skip
+
+
+def test_the_experts_succeed_through_the_evaluate_stage_in_worker_processes(so100_store, tmp_path):
+    from pipeline.config import EvalConfig, Params
+    from pipeline.eval.actors import EXPERT
+    from pipeline.eval.evaluate import evaluate
+
+    conditions = ("id", "distractors-hard", "lighting")
+    params = Params(evaluate=EvalConfig(conditions=conditions, episodes_per_task=2, horizon=150,
+                                        workers=2, envs=4, videos_per_condition=0))  # fmt: skip
+    summary = evaluate(params, EXPERT, 0, tmp_path / "e", so100_store, progress=False)
+    assert {c: summary["conditions"][c]["success"] for c in conditions} == dict.fromkeys(
+        conditions, 1.0)  # fmt: skip
