@@ -109,6 +109,7 @@ pretrain:
     featrec_weight: 1.0
     sim_temperature: 0.15
     sim_threshold: 0.0
+    sim_target: keys         # the similarity target from the last block's attention keys (vit_block_keys12)
     mixer_norms: true
     gru_normed_hidden: true
     renderer_hidden: 1024    # official renderer width; the allocator keeps the paper's 512

@@ -102,6 +102,10 @@ class SlotArch:
     """Weight of VIDEOSAUR's temporal similarity loss (official: 0.1)."""
     sim_threshold: float = -1.0
     """Similarities below it are left out of the target (official: 0.0); -1 leaves none out."""
+    sim_target: Literal["features", "keys"] = "features"
+    """What the temporal similarity target compares between frames: `features`, the grouped
+    backbone features; `keys`, the attention keys of the ViT's last block (official VIDEOSAUR's
+    `vit_block_keys12`; DINOv2 backbones only, cached beside the features)."""
     renderer_hidden: int = 0
     """SlotMixer renderer MLP width (3 layers; official YT-VIS: 1024); 0 uses `decoder_hidden`,
     which also sets the allocator's feed-forward width."""
@@ -134,8 +138,11 @@ class SlotArch:
             raise InputError(f"sim_threshold is a cosine similarity in [-1, 1], got {self.sim_threshold}")
         if self.renderer_hidden < 0:
             raise InputError(f"renderer_hidden must be >= 0 (0: decoder_hidden), got {self.renderer_hidden}")
+        if self.sim_target not in ("features", "keys"):
+            raise InputError(f"sim_target must be 'features' or 'keys', got {self.sim_target!r}")
         video_only = {"first_iters": self.first_iters != 0, "mixer_norms": self.mixer_norms,
                       "sim_weight": self.sim_weight != 1.0,
+                      "sim_target": self.sim_target != "features",
                       "renderer_hidden": self.renderer_hidden != 0,
                       "sim_threshold": self.sim_threshold != -1.0}  # fmt: skip
         if self.model != "videosaur" and any(video_only.values()):
@@ -304,6 +311,9 @@ class PretrainConfig(SlotArch):
             )
         if not self.backbone_final_norm and self.backbone != "dinov2_vitb14":
             raise InputError(f"backbone_final_norm: false is DINOv2's; {self.backbone} has no final norm")
+        if self.sim_target == "keys" and self.backbone != "dinov2_vitb14":
+            raise InputError(f"sim_target: keys reads a ViT's attention keys; {self.backbone} has "
+                             "none (use dinov2_vitb14, or sim_target: features)")  # fmt: skip
         if self.threads < 0:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:

@@ -130,6 +130,12 @@ class FeatureBackbone:
     dim: int
     weights_sha256: str
     final_norm: bool = True  # DINOv2: tokens after the final norm; else the last block's output
+    key_dim: int = 0  # > 0: each patch also carries the last block's attention keys (D + key_dim)
+
+    @property
+    def width(self) -> int:
+        """Values per patch the network returns: the D features, then any keys."""
+        return self.dim + self.key_dim
 
     @torch.inference_mode()
     def __call__(self, frames: np.ndarray) -> torch.Tensor:
@@ -145,6 +151,7 @@ class FeatureBackbone:
             "weights_sha256": self.weights_sha256,
             "preprocess": self.preprocess.describe(),
             **({} if self.final_norm else {"final_norm": False}),
+            **({"key_dim": self.key_dim} if self.key_dim else {}),
         }
 
 
@@ -155,9 +162,11 @@ def build_backbone(
     weights: str | None = None,
     random_init: bool = False,
     final_norm: bool = True,
+    keys: bool = False,
 ) -> FeatureBackbone:
     """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 patches (768-d),
-    after its final norm or (`final_norm=False`) from its last block, as DINOSAUR reads it."""
+    after its final norm or (`final_norm=False`) from its last block, as DINOSAUR reads it; with
+    `keys` (DINOv2) each patch also carries the last block's 768 attention keys."""
     from pipeline.encoders.base import EncoderOptions
     from pipeline.encoders.torch_encoder import freeze
 
@@ -174,24 +183,28 @@ def build_backbone(
             raise InputError(f"Lite0 feature stride must be 8 or 16, got {stride}")
         if not final_norm:
             raise InputError("Lite0 has no final norm to leave out (final_norm is DINOv2's)")
+        if keys:
+            raise InputError("Lite0 has no attention keys (keys are DINOv2's)")
         model, sha = lite0_backbone(options)
         network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
     elif name == "dinov2_vitb14":
-        from pipeline.encoders.families.dinov2 import Tokens, dinov2_vitb14
+        from pipeline.encoders.families.dinov2 import Tokens, TokensAndKeys, dinov2_vitb14
 
         if stride != 14:
             raise InputError(f"DINOv2 runs at stride 14, got {stride}")
         vit, sha = dinov2_vitb14(options, image_size)
         if not final_norm:
             vit.norm = nn.Identity()
-        network, dim = Tokens(vit, cls=False), 768
+        network, dim = (TokensAndKeys(vit) if keys else Tokens(vit, cls=False)), 768
         preprocess = Preprocess(resize=image_size, crop=image_size, interpolation="bicubic")
     else:
         raise InputError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
     side = math.ceil(preprocess.crop / stride)
     grid = (side, side)
-    return FeatureBackbone(name, stride, freeze(network), preprocess, grid, dim, sha, final_norm)
+    key_dim = dim if keys else 0
+    return FeatureBackbone(name, stride, freeze(network), preprocess, grid, dim, sha, final_norm,
+                           key_dim)  # fmt: skip
 
 
 def seg_to_input(seg: np.ndarray, preprocess: Preprocess) -> torch.Tensor:
@@ -329,7 +342,7 @@ class FeatureCache:
         total = sum(int(s.lengths.sum()) for s in sources)
         offsets, at = [], 0
         bar = tqdm(total=total, unit="frame", desc=f"cache {backbone.name}", disable=not progress)
-        shape = (total, backbone.grid[0] * backbone.grid[1], backbone.dim)
+        shape = (total, backbone.grid[0] * backbone.grid[1], backbone.width)
         with written_atomically(npy, shape) as out:
             for source in sources:
                 offsets.append(at)
@@ -370,7 +383,7 @@ class FeatureCache:
         bar = tqdm(total=total * crops.count, unit="frame", desc="cache crop views",
                    disable=not progress)  # fmt: skip
         at = 0
-        with written_atomically(npy, (crops.count, total, n_patches, backbone.dim)) as out:
+        with written_atomically(npy, (crops.count, total, n_patches, backbone.width)) as out:
             for index, source in enumerate(sources):
                 for episode, (first, length) in enumerate(
                     zip(source.starts, source.lengths, strict=True)

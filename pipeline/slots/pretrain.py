@@ -269,7 +269,7 @@ def open_features(
     and for the metrics which it is and the estimate."""
     frames = sum(int(s.lengths.sum()) for s in sources)
     patches = backbone.grid[0] * backbone.grid[1]
-    estimate = cache_estimate_gb(frames, patches, backbone.dim, crops.count)
+    estimate = cache_estimate_gb(frames, patches, backbone.width, crops.count)
     cached = use_cache(cfg.feature_cache, estimate, cfg.cache_limit_gb)
     how = f"cached in {folder}" if cached else "streamed from the sources (no cache on disk)"
     print(
@@ -302,7 +302,8 @@ def pretrain(
         torch.set_num_threads(cfg.threads)
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size,
-                              final_norm=cfg.backbone_final_norm)  # fmt: skip
+                              final_norm=cfg.backbone_final_norm,
+                              keys=cfg.sim_target == "keys")  # fmt: skip
     crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
     folder = cache_dir or out.parent / ".feature-cache"
     if not dist.main:
@@ -325,7 +326,8 @@ def pretrain(
         sub = np.random.default_rng(cfg.seed).choice(
             train_rows, min(len(train_rows), 2000), replace=False
         )
-        model.feature_mean, model.feature_std = cache.channel_stats(sub)
+        mean, std = cache.channel_stats(sub)  # over the features, not any keys beside them
+        model.feature_mean, model.feature_std = mean[: backbone.dim], std[: backbone.dim]
     step = cfg.frame_step if cfg.model == "videosaur" else 1
     sampling = StreamedClipSampler if isinstance(cache, StreamedFeatures) else ClipSampler
     sampler = sampling(cache, sources, train_eps, weights, cfg.frames_per_sample, step, cfg.seed)

@@ -70,7 +70,7 @@ class StreamedFeatures:
         lengths = [int(s.lengths.sum()) for s in sources]
         self.offsets: list[int] = [int(x) for x in np.cumsum([0, *lengths[:-1]])] if sources else []
         self.total = sum(lengths)
-        self.shape = (self.total, backbone.grid[0] * backbone.grid[1], backbone.dim)
+        self.shape = (self.total, backbone.grid[0] * backbone.grid[1], backbone.width)
         self.episode_starts = np.concatenate(
             [off + s.starts for s, off in zip(sources, self.offsets, strict=True)] or [[]]
         ).astype(np.int64)

@@ -187,6 +187,7 @@ class Videosaur(SlotModel):
         layout = layout or Layout()
         self.sim_temperature, self.featrec_weight = cfg.sim_temperature, cfg.featrec_weight
         self.sim_weight, self.sim_threshold = cfg.sim_weight, cfg.sim_threshold
+        self.sim_target = cfg.sim_target
         self.iters, self.first_iters = cfg.iters, cfg.first_iters or cfg.iters
         self.initializer, self.project, self.corrector = grouping(cfg, feat_dim, layout)
         s, scale = cfg.slot_dim, layout.logit_scale
@@ -214,11 +215,13 @@ class Videosaur(SlotModel):
         generator: torch.Generator | None = None,
         first: bool | None = None,
     ) -> dict[str, torch.Tensor]:
-        """One frame: (B, N, D) raw features, predicted slots of t-1 (B, K, S) or None ->
+        """One frame: (B, N, D) raw features (any keys after the D are ignored), predicted slots
+        of t-1 (B, K, S) or None ->
         {"slots", "masks" (B, K, N), "predicted" (the next frame's initial slots)}. `first`
         (default: `state is None`) runs the first frame's iterations, from initial slots given
         as `state` or drawn here."""
         first = state is None if first is None else first
+        features = features[..., : self.feat_dim]
         init = self.initializer(len(features), generator) if state is None else state
         iters = self.first_iters if first else self.iters
         out = self.corrector(init, self.project(self.normalize(features)), iters)
@@ -227,8 +230,10 @@ class Videosaur(SlotModel):
     def forward(
         self, clip: torch.Tensor, generator: torch.Generator | None = None
     ) -> dict[str, torch.Tensor]:
-        """(B, T, N, D) raw -> slots (B, T, K, S), masks and decoder_masks (B, T, K, N),
-        reconstruction (B, T, N, D), affinity logits (B, T, N, N)."""
+        """(B, T, N, D) raw (or (B, T, N, D + Dk): the last block's keys after the features) ->
+        slots (B, T, K, S), masks and decoder_masks (B, T, K, N), reconstruction (B, T, N, D),
+        affinity logits (B, T, N, N), and what the similarity target compares (`similar`)."""
+        clip, keys = clip[..., : self.feat_dim], clip[..., self.feat_dim :]
         state, steps = None, []
         for t in range(clip.shape[1]):
             out = self.step(clip[:, t], state, generator)
@@ -249,13 +254,23 @@ class Videosaur(SlotModel):
             "reconstruction": recon,
             "affinity_logits": logits,
             "target": self.normalize(clip),
+            "similar": self._similar(clip, keys),
         }
+
+    def _similar(self, clip: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
+        """(B, T, N, .) what the temporal similarity target compares between frames."""
+        if self.sim_target == "features":
+            return self.normalize(clip)
+        if keys.shape[-1] == 0:
+            raise InputError("sim_target: keys needs the backbone's attention keys beside the "
+                             "features (a backbone built with keys=True)")  # fmt: skip
+        return keys
 
     def loss(self, batch: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
         """(B, T, N, D) clips -> sim_weight * temporal similarity CE + featrec_weight * feature MSE
         (T = 1, single frames: the MSE term alone)."""
         out = self(batch)
-        target = similarity_target(out["target"], self.sim_temperature, self.sim_threshold)
+        target = similarity_target(out["similar"], self.sim_temperature, self.sim_threshold)
         timesim = (
             temporal_similarity_loss(out["affinity_logits"][:, :-1], target)
             if batch.shape[1] > 1

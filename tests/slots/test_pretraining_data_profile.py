@@ -60,7 +60,8 @@ def test_the_mixture_model_pretrains_on_lerobot_datasets(tmp_path, monkeypatch):
     for name in ("bridge_v2", "fractal", "droid"):
         write_lerobot(tmp_path / "data" / "robot_video" / name, seed=len(name))
     section.update(SHRINK)
-    section.pop("backbone_final_norm")  # a ViT option; Lite0 has no final norm
+    section.pop("backbone_final_norm")  # ViT options: Lite0 has no final norm and no keys
+    section.pop("sim_target")
     params = {"render": {"metaworld": {"tasks": ["button-press"]}},
               "pretrain": {"videosaur_mixture": section}}  # fmt: skip
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))

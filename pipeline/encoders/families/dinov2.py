@@ -79,6 +79,26 @@ class Tokens(nn.Module):
         return tokens[:, :1] if self.cls else tokens[:, self.vit.num_prefix_tokens :]
 
 
+class TokensAndKeys(nn.Module):
+    """(B, 3, S, S) -> (B, N, 2D): the patch tokens (as `Tokens` gives them) beside the attention
+    keys of the last block, `qkv(norm1(x))`'s middle third with every head's channels in order
+    and the prefix tokens dropped, as VIDEOSAUR's `vit_block_keys12` reads them."""
+
+    def __init__(self, vit: nn.Module) -> None:
+        super().__init__()
+        self.vit = vit
+        self._qkv: list[torch.Tensor] = []
+        vit.blocks[-1].attn.qkv.register_forward_hook(lambda _m, _i, out: self._qkv.append(out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        self._qkv.clear()
+        prefix = self.vit.num_prefix_tokens
+        tokens = self.vit.forward_features(x)[:, prefix:]  # (B, N, D)
+        qkv = self._qkv.pop()  # (B, prefix + N, 3D)
+        keys = qkv.unflatten(-1, (3, tokens.shape[-1]))[:, prefix:, 1]
+        return torch.cat([tokens, keys], dim=-1)
+
+
 @ENCODERS.register("dinov2_vitb14")
 def dinov2_global(options: EncoderOptions) -> TorchEncoder:
     """Global: the CLS token (768-d)."""
