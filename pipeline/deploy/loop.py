@@ -71,9 +71,14 @@ class Deployment:
                              "not give: deploy a policy on another encoder")  # fmt: skip
 
     def tokens(self, frames: dict[str, np.ndarray]) -> np.ndarray | None:
-        """(1, V, N, D) tokens of one observation, one encoder call per camera."""
+        """(1, V, N, D) tokens of one observation, one encoder call per camera; zeros, without
+        encoding, at a step where the policy reads none (open-loop ACT between its plans, over an
+        encoder that keeps no state across frames)."""
         if self.encoder is None:
             return None
+        if (self.runner.reads_tokens_only_when_due and not self.runner.due([0])[0]
+                and not getattr(self.encoder, "stateful", False)):  # fmt: skip
+            return np.zeros((1, len(self.io.camera_keys), *self.encoder.token_shape), np.float32)
         views = [self.encoder.encode(frames[c][None], None, [v])  # a stream per camera
                  for v, c in enumerate(self.io.camera_keys)]  # fmt: skip
         return np.stack(views, axis=1)

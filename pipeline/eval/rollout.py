@@ -102,9 +102,20 @@ class PolicyActor:
             self.encoder.restart([s for v in views for s in self.streams(envs, v)])
 
     def tokens(self, observations: list[Observation], envs: list[int]) -> np.ndarray | None:
-        """(E, V, N, D) tokens, one encoder batch per camera."""
+        """(E, V, N, D) tokens, one encoder batch per camera. Where the policy reads tokens only
+        at the steps it plans and the encoder keeps no state across frames, only the envs that
+        plan now are encoded (the other rows stay zero and are never read)."""
         if self.encoder is None:
             return None
+        if self.runner.reads_tokens_only_when_due and not getattr(self.encoder, "stateful", False):
+            due = np.flatnonzero(self.runner.due(envs))
+            out = np.zeros((len(envs), len(self.cameras), *self.encoder.token_shape), np.float32)
+            if len(due):
+                out[due] = self._encode([observations[i] for i in due], [envs[i] for i in due])
+            return out
+        return self._encode(observations, envs)
+
+    def _encode(self, observations: list[Observation], envs: list[int]) -> np.ndarray:
         views = []
         for view, camera in enumerate(self.cameras):
             frames = np.stack([o.frames[camera] for o in observations])

@@ -50,6 +50,20 @@ class PolicyRunner:
         self._fresh[envs] = True
         self._chunks[envs], self._filled[envs] = 0.0, False
 
+    def due(self, envs: list[int] | None = None) -> np.ndarray:
+        """(E,) bool: which of `envs` call the policy at their next `act` (the others take the
+        next action of their open-loop plan)."""
+        index = self._check_envs(envs)
+        if self.replan_every == 1:
+            return np.ones(len(index), bool)
+        return self._fresh[index] | (self._age[index] >= self.replan_every)
+
+    @property
+    def reads_tokens_only_when_due(self) -> bool:
+        """Whether tokens given at a step that is not due are never read: the policy sees the
+        current step only and runs its plans open loop (ACT without temporal ensembling)."""
+        return self.replan_every > 1 and self.cfg.history == 1
+
     def _check_envs(self, envs: list[int] | None) -> np.ndarray:
         index = np.arange(self.n) if envs is None else np.asarray(envs, dtype=np.int64)
         if index.size and (index.min() < 0 or index.max() >= self.n):
@@ -97,7 +111,7 @@ class PolicyRunner:
         if self.replan_every == 1:
             action = self._next(self._predict(index, task), index)
         else:
-            due = self._fresh[index] | (self._age[index] >= self.replan_every)
+            due = self.due(index.tolist())
             if due.any():
                 self._plan[index[due]], self._age[index[due]] = (
                     self._predict(index[due], task[due]),
