@@ -63,11 +63,11 @@ class SO100Env:
         on_reset: ResetHook | None = None,
         episodes: str = "demo",
     ) -> None:
-        self.spec_task = task_spec(task)
+        self.definition = task_spec(task)
         check_cameras(settings.cameras)
-        self.task, self.instruction, self.settings = task, self.spec_task.instruction, settings
+        self.task, self.instruction, self.settings = task, self.definition.instruction, settings
         spec = base_spec()
-        add_objects(spec, self.spec_task)
+        add_objects(spec, self.definition)
         if scene_edit is not None:
             scene_edit(spec)
         self.model = spec.compile()
@@ -78,8 +78,10 @@ class SO100Env:
         self._on_reset = on_reset
         self._arm_qpos = np.array([self.model.joint(j).qposadr[0] for j in ARM_JOINTS])
         self._cube_qpos = int(self.model.joint("cube_joint").qposadr[0])
-        self._goal = None if self.spec_task.goal is None else self.model.body(self.spec_task.goal)
+        self._goal = None if self.definition.goal is None else self.model.body(self.definition.goal)
         self._expert = make_expert(task)
+        self._lift_goal = np.zeros(3)  # lift-cube's goal: where the cube started (set at reset)
+        self._grip_target = READY_GRIP.copy()
         self.max_steps = HORIZON
 
     # --- reads -----------------------------------------------------------------------------
@@ -161,7 +163,7 @@ class SO100Env:
         jaw = JAW_OPEN + (JAW_SHUT - JAW_OPEN) * (action[3] + 1.0) / 2.0
         self._drive(grip_target, jaw)
         state = self.state()
-        success = self.spec_task.succeeded(self.cube(), self.goal(), self.gap())
+        success = self.definition.succeeded(self.cube(), self.goal(), self.gap())
         return Step(state=state, reward=float(success), success=success)
 
     # --- what the cameras and the policy see -------------------------------------------------
