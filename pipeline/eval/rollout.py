@@ -107,7 +107,7 @@ class PolicyActor:
         plan now are encoded (the other rows stay zero and are never read)."""
         if self.encoder is None:
             return None
-        if self.runner.reads_tokens_only_when_due and not getattr(self.encoder, "stateful", False):
+        if not getattr(self.encoder, "stateful", False) and self.runner.reads_tokens_only_when_due:
             due = np.flatnonzero(self.runner.due(envs))
             out = np.zeros((len(envs), len(self.cameras), *self.encoder.token_shape), np.float32)
             if len(due):
