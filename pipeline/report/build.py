@@ -26,6 +26,7 @@ from pipeline.report.paired import (
     compare_to_reference,
     comparison_metrics,
     difference_markdown,
+    median_width_ratio,
     load_episodes,
     policy_comparisons,
     success_intervals,
@@ -138,6 +139,10 @@ def _suite_section(
         note = (f"Encoder minus {ref} success [interval]; P = P(encoder > {ref}) + 0.5 P(tie) over "
                 "paired episodes (same task, condition, rollout seed, policy seed); bold: the "
                 "interval excludes 0.")  # fmt: skip
+        ratio = median_width_ratio(paired)
+        if ratio is not None:
+            note += (f" Pairing the episodes makes the median interval {ratio:.2f} of the width "
+                     "of an unpaired interval on the same episodes.")  # fmt: skip
         table_md = difference_markdown(paired, columns)
         chart = out / f"{suite}-difference.png"
         charts.append(difference_chart(paired, columns, chart, ref, level))
@@ -167,7 +172,8 @@ def _suite_section(
         metrics["difference_vs_baku"] = by_policy
     metrics["difference_vs_reference"] = {"reference": ref, "confidence": level} | (
         {"skipped": "no episodes of the reference"} if paired is None
-        else {"encoders": comparison_metrics(paired)}
+        else {"encoders": comparison_metrics(paired),
+              "median_width_ratio": median_width_ratio(paired)}
     )  # fmt: skip
     return md, body, charts, metrics
 

@@ -43,6 +43,13 @@ class Comparison:
     difference: Interval
     p_improvement: float
     episodes: int
+    unpaired: Interval  # the same difference with the two rows resampled independently
+
+    @property
+    def width_ratio(self) -> float:
+        """Paired interval width over the unpaired one on the same episodes (below 1: narrower)."""
+        wide = self.unpaired.hi - self.unpaired.lo
+        return (self.difference.hi - self.difference.lo) / wide if wide > 0 else 1.0
 
     @property
     def excludes_zero(self) -> bool:
@@ -113,15 +120,26 @@ def stratified_bootstrap(
 ) -> dict[str, Interval]:
     """name -> weighted mean of the strata means with its percentile interval; `values` holds
     one (n,) array per stratum (n may differ), resampled with replacement within its stratum."""
+    point = np.array([v.mean() for v in values])  # (S,)
+    return weighted_intervals(point, resampled_means(values, resamples, rng), weights, confidence)
+
+
+def resampled_means(values: list[np.ndarray], resamples: int, rng: np.random.Generator) -> np.ndarray:
+    """(R, S) stratum means, each stratum resampled with replacement within itself."""
     means = np.empty((resamples, len(values)))  # (R, S)
     for s, v in enumerate(values):
         means[:, s] = v[rng.integers(0, len(v), (resamples, len(v)))].mean(1)
-    point = np.array([v.mean() for v in values])  # (S,)
+    return means
+
+
+def weighted_intervals(
+    point: np.ndarray, means: np.ndarray, weights: dict[str, np.ndarray], confidence: float
+) -> dict[str, Interval]:
+    """name -> `point @ w` with the percentile interval of the (R, S) resampled `means @ w`."""
     alpha = (1 - confidence) / 2
     out = {}
     for name, w in weights.items():
-        draws = means @ w  # (R,)
-        lo, hi = np.quantile(draws, [alpha, 1 - alpha])
+        lo, hi = np.quantile(means @ w, [alpha, 1 - alpha])
         out[name] = Interval(float(point @ w), float(lo), float(hi))
     return out
 
@@ -177,7 +195,8 @@ def paired_differences(
     resamples: int,
     seed: int = 0,
 ) -> dict[str, Comparison]:
-    """column -> encoder minus reference success, its paired interval and P(improvement)."""
+    """column -> encoder minus reference success, its paired interval and P(improvement), and
+    the unpaired interval of the same difference (each row resampled on its own) beside it."""
     groups: dict[Stratum, list[tuple[float, float]]] = defaultdict(list)
     for mine, ref in pairs:
         groups[(str(mine["task"]), str(mine["condition"]))].append(
@@ -188,10 +207,19 @@ def paired_differences(
     diffs = [o[:, 0] - o[:, 1] for o in outcomes]
     wins = np.array([np.mean(d > 0) + 0.5 * np.mean(d == 0) for d in diffs])  # (S,)
     weights = column_weights(strata)
-    found = stratified_bootstrap(diffs, weights, confidence, resamples, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    found = stratified_bootstrap(diffs, weights, confidence, resamples, rng)
+    apart = resampled_means([o[:, 0] for o in outcomes], resamples, rng) - resampled_means(
+        [o[:, 1] for o in outcomes], resamples, rng
+    )  # (R, S)
+    point = np.array([d.mean() for d in diffs])  # (S,)
+    unpaired = weighted_intervals(point, apart, weights, confidence)
     return {
         c: Comparison(
-            found[c], float(wins @ w), int(sum(len(d) for d, x in zip(diffs, w, strict=True) if x))
+            found[c],
+            float(wins @ w),
+            int(sum(len(d) for d, x in zip(diffs, w, strict=True) if x)),
+            unpaired[c],
         )
         for c, w in weights.items()
     }
@@ -226,6 +254,12 @@ def policy_comparisons(
     return dict(found)
 
 
+def median_width_ratio(table: dict[str, dict[str, Comparison]]) -> float | None:
+    """The median over every cell of paired over unpaired interval width; None for no cells."""
+    ratios = [v.width_ratio for row in table.values() for v in row.values()]
+    return float(np.median(ratios)) if ratios else None
+
+
 def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[str]) -> str:
     """A Markdown table of `difference [lo, hi]; P=p` cells, bold where the interval excludes 0."""
 
@@ -249,6 +283,9 @@ def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any
                 "hi": round(v.difference.hi, 4),
                 "p_improvement": round(v.p_improvement, 4),
                 "episodes": v.episodes,
+                "unpaired_lo": round(v.unpaired.lo, 4),
+                "unpaired_hi": round(v.unpaired.hi, 4),
+                "width_ratio": round(v.width_ratio, 4),
             }  # fmt: skip
             for c, v in row.items()
         }

@@ -14,6 +14,7 @@ from pipeline.errors import InputError
 from pipeline.report.build import build_report
 from pipeline.report.paired import (
     compare_to_reference,
+    median_width_ratio,
     pair_up,
     paired_differences,
     stratified_bootstrap,
@@ -150,3 +151,16 @@ def test_the_report_compares_act_with_baku_on_each_representation(tmp_path):
     assert "| global | **+0.50 [" in md
     assert (tmp_path / "report" / "metaworld-act-vs-baku.png").is_file()
     assert "global+act" in metrics["metaworld"]  # also a row of the tables, against the reference
+
+
+def test_the_unpaired_interval_of_correlated_outcomes_is_wider():
+    latent = np.random.default_rng(0).random((2, 2, 2, 40))  # task, condition, seed, rollout
+    index = {(t, c, s, i): latent[ti, ci, s, i] for ti, t in enumerate("ab")
+             for ci, c in enumerate(CONDITIONS[:2]) for s in (0, 1) for i in range(40)}  # fmt: skip
+    ref = rows("ref", lambda *k: index.get(k, 0.0) < 0.4, n=40)
+    enc = rows("enc", lambda *k: index.get(k, 0.0) < 0.6, n=40)
+    found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 1000)
+    cell = found["ID"]
+    assert cell.unpaired.value == pytest.approx(cell.difference.value)
+    assert cell.width_ratio < 0.8
+    assert median_width_ratio({"enc": found}) < 0.8
