@@ -99,6 +99,31 @@ def load_condition(parts: Path, condition: str) -> tuple[list[dict], dict] | Non
     return table.to_pylist(), json.loads(table.schema.metadata[b"timings"])
 
 
+class EnvSlots:
+    """An evaluation's local env slots: worker processes started at the first condition and
+    moved to each later condition's scene spec, instead of started anew per condition."""
+
+    def __init__(self, workers: int, envs: int) -> None:
+        self.workers, self.envs = workers, envs
+        self.hosts: list[Any] | None = None
+
+    def at(self, spec: SceneSpec) -> list[Any]:
+        """The slots, serving `spec`."""
+        if self.hosts is None:
+            self.hosts = start_hosts(self.workers, self.envs, spec)
+            return self.hosts
+        for host in self.hosts:
+            host.send("use", spec)
+        for host in self.hosts:
+            host.receive()
+        return self.hosts
+
+    def close(self) -> None:
+        for host in self.hosts or []:
+            host.close()
+        self.hosts = None
+
+
 def roll_condition(
     cfg: EvalConfig,
     condition: str,
@@ -106,10 +131,11 @@ def roll_condition(
     demos: DemoStore,
     actor: Actor,
     instructions: dict[str, str],
+    slots: EnvSlots,
     remote: Any = None,
     progress: bool = True,
 ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
-    """Every rollout of one condition: envs in local workers driven from here, or chunks of
+    """Every rollout of one condition: envs on the local `slots` driven from here, or chunks of
     rollouts on the `RayRollouts` actors `remote`; the same episodes either way."""
     pool = "train" if condition == "id" else "eval"
     spec = SceneSpec(demos.suite, condition, pool, settings, episodes="rollout")
@@ -117,13 +143,8 @@ def roll_condition(
     if remote is not None:
         return remote.run(spec, jobs, instructions, cfg.horizon, cfg.envs,
                           cfg.videos_per_condition, camera, progress)  # fmt: skip
-    hosts = start_hosts(cfg.workers, cfg.envs, spec)
-    try:
-        return run_rollouts(hosts, jobs, actor, instructions, cfg.horizon, condition,
-                            cfg.videos_per_condition, camera, progress)  # fmt: skip
-    finally:
-        for host in hosts:
-            host.close()
+    return run_rollouts(slots.at(spec), jobs, actor, instructions, cfg.horizon, condition,
+                        cfg.videos_per_condition, camera, progress)  # fmt: skip
 
 
 def evaluate(
@@ -156,7 +177,7 @@ def evaluate(
     instructions = {t: demos.attrs["instructions"][t] for t in demos.tasks}
     parts = condition_parts(out, evaluation_request(params, encoder_name, seed, demos, policy))
     rows, timings = [], {}
-    remote = None
+    remote, slots = None, EnvSlots(cfg.workers, cfg.envs)
     try:
         for condition in cfg.conditions:
             finished = load_condition(parts, condition)
@@ -170,7 +191,7 @@ def evaluate(
                 remote = RayRollouts(params, encoder_name, seed, demos.path, policy)
             started = time.perf_counter()
             episodes, videos, times = roll_condition(
-                cfg, condition, settings, demos, actor, instructions, remote, progress
+                cfg, condition, settings, demos, actor, instructions, slots, remote, progress
             )
             timings[condition] = {**times, "total": time.perf_counter() - started,
                                   "steps": int(sum(e.steps for e in episodes))}  # fmt: skip
@@ -180,6 +201,7 @@ def evaluate(
                 write_video(parts / "videos" / name, clip)
             save_condition(parts, condition, [asdict(e) for e in episodes], timings[condition])
     finally:
+        slots.close()
         if remote is not None:
             remote.close()
     out.mkdir(parents=True, exist_ok=True)

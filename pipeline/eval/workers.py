@@ -1,7 +1,8 @@
 """Environments stepping in worker processes (or in this process), under a visual condition.
 
 Each env slot (an `EnvHost`) owns one env at a time (rebuilt when task or scene value changes);
-a worker process serves several slots. A slot answers `reset`,
+a worker process serves several slots, across conditions (`use` moves a slot to another scene
+spec, so an evaluation starts its processes once). A slot answers `reset`,
 `step` (apply an action) and `expert` (apply its own scripted expert's action), and returns what
 the policy side needs: one frame (and segmentation map) per camera, proprio, state, success.
 """
@@ -37,10 +38,21 @@ class EnvHost:
     def __init__(self, spec: SceneSpec) -> None:
         from pipeline.envs.scenes import ConditionScene, EnvCache
 
+        self.spec = spec
         self.scenes = ConditionScene.of(spec)
         self.cache = EnvCache(self.scenes)
         self.env: Any = None
         self.state: np.ndarray | None = None
+
+    def use(self, spec: SceneSpec) -> None:
+        """Serve `spec` (another condition or pool) from now on; the next call is a `reset`."""
+        from pipeline.envs.scenes import ConditionScene, EnvCache
+
+        if spec == self.spec:
+            return
+        self.cache.close()
+        self.spec, self.scenes = spec, ConditionScene.of(spec)
+        self.cache, self.env, self.state = EnvCache(self.scenes), None, None
 
     def observe(self, success: bool = False) -> Observation:
         seg = self.env.segment() if self.scenes.settings.segmentation else None
