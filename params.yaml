@@ -25,11 +25,11 @@ encoders:
     image_size: 96
   efficientnet_lite0_dense:
     image_size: 96    # a 6x6 grid of 112-d cells
-  # object-centric references over the same backbone's stride-16 map (10x10 at 160 px)
+  # object-centric reference over the same backbone's stride-16 map (10x10 at 160 px)
   kmeans_slots:
     image_size: 160
-  oracle_slots:       # features pooled inside MuJoCo's ground-truth masks: the bound for slots
-    image_size: 160
+  # oracle_slots (features pooled inside MuJoCo's ground-truth masks, the bound for slots) is left
+  # out of the default run for time; add `oracle_slots: {image_size: 160}` here and in sweep.encoders.
 
 encode:
   batch_size: 32
@@ -41,8 +41,8 @@ encode:
 # The policies trained and evaluated: suites x encoders x seeds, plus the blind baseline per suite and seed.
 sweep:
   suites: [metaworld]   # one render.<suite> or ingest.<suite> section each
-  encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
-  seeds: [0, 1]
+  encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, dinosaur, videosaur]
+  seeds: [0, 1, 2]    # as the study
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
