@@ -22,7 +22,8 @@ from pipeline.errors import InputError
 from pipeline.mapping import check_positive
 
 MODELS = ("dinosaur", "videosaur")
-BACKBONES = ("efficientnet_lite0", "dinov2_vitb14")
+BACKBONES = ("efficientnet_lite0", "dinov2_vitb14", "dino_vitb16")
+VITS = ("dinov2_vitb14", "dino_vitb16")  # backbones with a final norm and attention keys
 FEATURE_CACHE = ("auto", "always", "never")
 
 
@@ -105,7 +106,7 @@ class SlotArch:
     sim_target: Literal["features", "keys"] = "features"
     """What the temporal similarity target compares between frames: `features`, the grouped
     backbone features; `keys`, the attention keys of the ViT's last block (official VIDEOSAUR's
-    `vit_block_keys12`; DINOv2 backbones only, cached beside the features)."""
+    `vit_block_keys12`; the ViT backbones only, cached beside the features)."""
     renderer_hidden: int = 0
     """SlotMixer renderer MLP width (3 layers; official YT-VIS: 1024); 0 uses `decoder_hidden`,
     which also sets the allocator's feed-forward width."""
@@ -194,14 +195,15 @@ class PretrainConfig(SlotArch):
     streamed): the model's `SlotArch` (handed whole to the model and kept in its checkpoint) and
     the rest."""
 
-    backbone: Literal["efficientnet_lite0", "dinov2_vitb14"] = "efficientnet_lite0"
-    """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14)."""
+    backbone: Literal["efficientnet_lite0", "dinov2_vitb14", "dino_vitb16"] = "efficientnet_lite0"
+    """Frozen backbone whose patch features are grouped (paper: dinov2_vitb14; dino_vitb16, the
+    DINO v1 ViT-B/16 of the original DINOSAUR and VIDEOSAUR YT-VIS recipes)."""
     feature_stride: Literal[8, 14, 16] = 16
-    """Lite0: 16 (112-d map) or 8 (40-d map); DINOv2: 14 (its patch size)."""
+    """Lite0: 16 (112-d map) or 8 (40-d map); the ViTs: their patch size (DINOv2 14, DINO 16)."""
     image_size: int = 224
     """Square network input after resize and centre crop (paper: 224)."""
     backbone_final_norm: bool = True
-    """DINOv2: read the tokens after the ViT's final norm; false reads the last block's output,
+    """The ViTs: read the tokens after the final norm; false reads the last block's output,
     as DINOSAUR and VIDEOSAUR do (official: false). Lite0 has no such norm."""
     sources: tuple[SourceConfig, ...] = ()
     """Training mixture; empty means the demo store given on the command line (--demos)."""
@@ -309,11 +311,12 @@ class PretrainConfig(SlotArch):
                 f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
                 f"and {self.crop_min_scale}"
             )
-        if not self.backbone_final_norm and self.backbone != "dinov2_vitb14":
-            raise InputError(f"backbone_final_norm: false is DINOv2's; {self.backbone} has no final norm")
-        if self.sim_target == "keys" and self.backbone != "dinov2_vitb14":
+        if not self.backbone_final_norm and self.backbone not in VITS:
+            raise InputError(f"backbone_final_norm: false is for the ViTs {list(VITS)}; "
+                             f"{self.backbone} has no final norm")  # fmt: skip
+        if self.sim_target == "keys" and self.backbone not in VITS:
             raise InputError(f"sim_target: keys reads a ViT's attention keys; {self.backbone} has "
-                             "none (use dinov2_vitb14, or sim_target: features)")  # fmt: skip
+                             f"none (use one of {list(VITS)}, or sim_target: features)")  # fmt: skip
         if self.threads < 0:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:
@@ -326,7 +329,9 @@ class PretrainConfig(SlotArch):
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"
             )
-        strides = {"efficientnet_lite0": (8, 16), "dinov2_vitb14": (14,)}[self.backbone]
+        strides = {"efficientnet_lite0": (8, 16), "dinov2_vitb14": (14,), "dino_vitb16": (16,)}[
+            self.backbone
+        ]
         if self.feature_stride not in strides:
             raise InputError(
                 f"backbone {self.backbone} has feature_stride in {list(strides)}, "

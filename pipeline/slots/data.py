@@ -164,9 +164,9 @@ def build_backbone(
     final_norm: bool = True,
     keys: bool = False,
 ) -> FeatureBackbone:
-    """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 patches (768-d),
-    after its final norm or (`final_norm=False`) from its last block, as DINOSAUR reads it; with
-    `keys` (DINOv2) each patch also carries the last block's 768 attention keys."""
+    """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 or DINO ViT-B/16
+    patches (768-d), after the final norm or (`final_norm=False`) from the last block, as DINOSAUR
+    reads them; with `keys` (the ViTs) each patch also carries the last block's attention keys."""
     from pipeline.encoders.base import EncoderOptions
     from pipeline.encoders.torch_encoder import freeze
 
@@ -182,9 +182,9 @@ def build_backbone(
         if stride not in stages:
             raise InputError(f"Lite0 feature stride must be 8 or 16, got {stride}")
         if not final_norm:
-            raise InputError("Lite0 has no final norm to leave out (final_norm is DINOv2's)")
+            raise InputError("Lite0 has no final norm to leave out (final_norm is the ViTs')")
         if keys:
-            raise InputError("Lite0 has no attention keys (keys are DINOv2's)")
+            raise InputError("Lite0 has no attention keys (keys are the ViTs')")
         model, sha = lite0_backbone(options)
         network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
@@ -198,8 +198,21 @@ def build_backbone(
             vit.norm = nn.Identity()
         network, dim = (TokensAndKeys(vit) if keys else Tokens(vit, cls=False)), 768
         preprocess = Preprocess(resize=image_size, crop=image_size, interpolation="bicubic")
+    elif name == "dino_vitb16":
+        from pipeline.encoders.families.dino import dino_vitb16
+        from pipeline.encoders.families.dinov2 import Tokens, TokensAndKeys
+
+        if stride != 16:
+            raise InputError(f"DINO ViT-B/16 runs at stride 16, got {stride}")
+        vit, sha = dino_vitb16(options, image_size)
+        if not final_norm:
+            vit.norm = nn.Identity()
+        network, dim = (TokensAndKeys(vit) if keys else Tokens(vit, cls=False)), 768
+        preprocess = Preprocess(resize=image_size, crop=image_size, interpolation="bicubic")
     else:
-        raise InputError(f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14")
+        raise InputError(
+            f"unknown backbone {name!r}; known: efficientnet_lite0, dinov2_vitb14, dino_vitb16"
+        )
     side = math.ceil(preprocess.crop / stride)
     grid = (side, side)
     key_dim = dim if keys else 0

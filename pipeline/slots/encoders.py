@@ -15,6 +15,8 @@ K tokens per frame plus K masks on the patch grid (`mask_shape = (K, h, w)`):
   or `weights`) over DINOv2 ViT-B/14 at the size they were trained at (their decoder's grid x 14:
   224 px for DINOSAUR on COCO, 518 px for VIDEOSAUR on YT-VIS), reading the last block without
   the final norm as they do; `extra['slots']` gives their slot count.
+- `videosaur_dino`: the released DINO v1 VIDEOSAUR (YT-VIS) over DINO ViT-B/16 at 224 px (196
+  patches). A released file's backbone is told by its patch embedding (14 px: DINOv2, 16: DINO).
 Every slot token is the slot vector followed by its mask's geometry on the patch grid (centroid
 x and y in [-1, 1], spread x and y, area fraction; `GEOMETRY_DIM` values), so a policy can tell
 where each slot is even when the backbone's features carry little position; `extra.geometry:
@@ -56,6 +58,7 @@ NAMES = (
     "videosaur",
     "dinosaur_dinov2",
     "videosaur_dinov2",
+    "videosaur_dino",
 )
 """Every encoder this module registers (contract tests run over all of them)."""
 
@@ -435,10 +438,31 @@ def videosaur(options: EncoderOptions) -> LearnedSlots:
     return _ours("videosaur", True, options)
 
 
-def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
+RELEASED_VITS = {14: "dinov2_vitb14", 16: "dino_vitb16"}  # patch size -> backbone
+
+
+def _released_backbone(vit_state: dict[str, Any], default: str) -> tuple[str, int]:
+    """(backbone name, patch size) of the ViT a released file holds (`default` where it holds
+    none): DINOv2 ViT-B/14 or DINO ViT-B/16, told apart by the patch embedding."""
+    weight = vit_state.get("patch_embed.proj.weight")
+    if weight is None:
+        return default, {v: k for k, v in RELEASED_VITS.items()}[default]
+    patch = int(weight.shape[-1])
+    if patch not in RELEASED_VITS:
+        raise InputError(f"a released backbone with {patch} px patches; known: "
+                         f"{ {k: v for k, v in RELEASED_VITS.items()} }")  # fmt: skip
+    return RELEASED_VITS[patch], patch
+
+
+def _released(
+    name: str, video: bool, options: EncoderOptions, default_backbone: str = "dinov2_vitb14"
+) -> LearnedSlots:
     n_slots = int(options.extra.get("slots", 7))
     if options.random_init:
         cfg = PAPER if video else dataclasses.replace(PAPER, model="dinosaur")
+        if default_backbone != cfg.backbone:
+            cfg = dataclasses.replace(cfg, backbone=default_backbone, feature_stride=16,
+                                      image_size=224)  # fmt: skip
         return _untrained(name, cfg, video, options, {})
     path = options.extra.get("checkpoint") or options.weights
     if path is None:
@@ -454,7 +478,8 @@ def _released(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
     if side * side != model.n_patches:
         raise InputError(f"{path} decodes {model.n_patches} patches, not a square grid")
     # the image size the model was trained at: its decoder's grid times the patch size
-    backbone = build_backbone("dinov2_vitb14", 14, 14 * side, options.extra.get("backbone_weights"),
+    vit, patch = _released_backbone(vit_state, default_backbone)
+    backbone = build_backbone(vit, patch, patch * side, options.extra.get("backbone_weights"),
                               random_init=bool(vit_state), final_norm=False)  # fmt: skip
     if vit_state:
         try:
@@ -475,3 +500,10 @@ def dinosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
 def videosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
     """Slots: the released VIDEOSAUR (YT-VIS) over DINOv2 ViT-B/14, stateful (extra.checkpoint: the .ckpt)."""
     return _released("videosaur_dinov2", True, options)
+
+
+@ENCODERS.register("videosaur_dino")
+def videosaur_dino(options: EncoderOptions) -> LearnedSlots:
+    """Slots: the released VIDEOSAUR (YT-VIS, `videosaur-ytvis.ckpt`) over DINO ViT-B/16 at
+    224 px, stateful (extra.checkpoint: the .ckpt)."""
+    return _released("videosaur_dino", True, options, default_backbone="dino_vitb16")

@@ -93,6 +93,15 @@ def test_dinov2_from_hf_cache(caches):
     same_outputs("dinov2_vitb14", ref)
 
 
+def test_dino_from_hf_cache(caches):
+    from safetensors.torch import save_file
+
+    ref = build_encoder("dino_vitb16_dense", EncoderOptions(random_init=True))
+    path = hf_cache_file(caches, "timm/vit_base_patch16_224.dino", "model.safetensors")
+    save_file({k: v.contiguous() for k, v in ref.network.vit.state_dict().items()}, str(path))
+    same_outputs("dino_vitb16_dense", ref)
+
+
 def test_vc1_from_explicit_path(caches):
     ref = build_encoder("vc1_base", EncoderOptions(random_init=True))
     path = caches / "vc1_vitb.pth"
@@ -116,7 +125,8 @@ def test_theia_backbone_from_hf_cache(caches):
 
 
 @pytest.mark.parametrize(
-    "name", ["resnet50", "r3m_resnet50", "dinov2_vitb14", "vc1_base", "theia_base_cdiv"]
+    "name",
+    ["resnet50", "r3m_resnet50", "dinov2_vitb14", "dino_vitb16", "vc1_base", "theia_base_cdiv"],
 )
 def test_missing_weights_offline_fail_fast_and_say_how_to_fetch(caches, name):
     started = time.perf_counter()

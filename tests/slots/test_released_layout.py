@@ -1,6 +1,7 @@
 """The released checkpoints at their real sizes: fake files with the exact key names and shapes of
-`videosaur-ytvis-dinov2-518/videosaur_dinov2.ckpt` (518 px, 1,369 patches, slot dim 128) and of
-the DINOSAUR COCO DINOv2 release (a 518 px ViT run at 224 px, 256 patches), as listed in
+`videosaur-ytvis-dinov2-518/videosaur_dinov2.ckpt` (518 px, 1,369 patches, slot dim 128), of
+the DINOSAUR COCO DINOv2 release (a 518 px ViT run at 224 px, 256 patches) and of the DINO v1
+VIDEOSAUR `videosaur-ytvis.ckpt` (ViT-B/16 at 224 px, 196 patches), as listed in
 docs/slots-official.md section 7, load through the registered encoders and give masks on a
 rendered MetaWorld frame at the released resolution.
 """
@@ -20,21 +21,36 @@ from tests.slots.test_released import block, linear, norm
 D = 768  # ViT-B width
 
 
-def vit_state(prefix: str) -> dict[str, torch.Tensor]:
-    """A DINOv2 ViT-B/14 at its native 518 px, cut after its last block (no final norm)."""
+def vit_state(
+    prefix: str, arch: str = "vit_base_patch14_dinov2", size: int = 518
+) -> dict[str, torch.Tensor]:
+    """A timm ViT-B (DINOv2 /14 at its native 518 px, or DINO /16 at 224), cut after its last
+    block (no final norm)."""
     import timm
 
     torch.manual_seed(0)
-    vit = timm.create_model("vit_base_patch14_dinov2", pretrained=False, img_size=518)
+    vit = timm.create_model(arch, pretrained=False, img_size=size, num_classes=0)
     return {f"{prefix}{k}": v for k, v in vit.state_dict().items() if not k.startswith("norm.")}
 
 
 def videosaur_ytvis_dinov2() -> dict[str, torch.Tensor]:
-    s, n, dec = 128, 1369, "decoder.module"
+    return videosaur_ytvis(vit_state("encoder.module.backbone.model."), 128, 1369)
+
+
+def videosaur_ytvis_dino() -> dict[str, torch.Tensor]:
+    """`videosaur-ytvis.ckpt`: DINO ViT-B/16 at 224 px (196 patches) with its config's slot dim 64
+    and feed-forward widths 4 x 64 (docs/slots-official.md section 7.2)."""
+    backbone = vit_state("encoder.module.backbone.model.", "vit_base_patch16_224", 224)
+    return videosaur_ytvis(backbone, 64, 196)
+
+
+def videosaur_ytvis(backbone: dict[str, torch.Tensor], s: int, n: int) -> dict[str, torch.Tensor]:
+    """The released VIDEOSAUR YT-VIS layout: slot dim `s`, `n` patches, `backbone` keys."""
+    dec = "decoder.module"
     return {
         "initializer.mean": torch.zeros(1, 1, s),
         "initializer.log_std": torch.full((1, 1, s), -1.0),
-        **vit_state("encoder.module.backbone.model."),
+        **backbone,
         **norm("encoder.module.output_transform.layers.0", D),
         **linear("encoder.module.output_transform.layers.1", 1536, D),
         **linear("encoder.module.output_transform.layers.3", s, 1536),
@@ -46,8 +62,9 @@ def videosaur_ytvis_dinov2() -> dict[str, torch.Tensor]:
         "processor.module.corrector.gru.bias_hh": torch.zeros(3 * s),
         **norm("processor.module.corrector.norm_features", s),
         **norm("processor.module.corrector.norm_slots", s),
-        **block("processor.module.predictor.blocks.0", s, 512),
-        **{k: v for i in range(3) for k, v in block(f"{dec}.allocator.blocks.{i}", s, 512).items()},
+        **block("processor.module.predictor.blocks.0", s, 4 * s),
+        **{k: v for i in range(3)
+           for k, v in block(f"{dec}.allocator.blocks.{i}", s, 4 * s).items()},  # fmt: skip
         f"{dec}.to_q.weight": torch.randn(s, s) * 0.1,
         f"{dec}.to_k.weight": torch.randn(s, s) * 0.1,
         **norm(f"{dec}.norm_k", s),
@@ -92,6 +109,7 @@ def dinosaur_coco_dinov2() -> dict[str, torch.Tensor]:
 RELEASES = {  # name -> (state, encoder, slots, grid, image size)
     "videosaur_ytvis_dinov2_518": (videosaur_ytvis_dinov2, "videosaur_dinov2", 7, 37, 518),
     "dinosaur_coco_dinov2": (dinosaur_coco_dinov2, "dinosaur_dinov2", 7, 16, 224),
+    "videosaur_ytvis_dino": (videosaur_ytvis_dino, "videosaur_dino", 7, 14, 224),
 }
 
 

@@ -4,6 +4,7 @@ The slot encoders register from `pipeline.slots.encoders`; `pipeline.zoo` import
 """
 
 from pipeline.encoders.families import (  # noqa: F401
+    dino,
     dinov2,
     efficientnet_lite0,
     r3m,
