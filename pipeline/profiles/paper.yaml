@@ -41,6 +41,14 @@ encoders:
   dinov2_vitb14_dense: {dtype: bfloat16}
   vc1_base: {dtype: bfloat16}
   theia_base_cdiv: {dtype: bfloat16}
+  # the released DINOSAUR (COCO) and VIDEOSAUR (YT-VIS), the study's unstarred rows: fetch the
+  # .ckpt files from the hub user andriizadaianchuk into data/checkpoints/ (docs/slots.md)
+  dinosaur_dinov2:
+    dtype: bfloat16
+    extra: {checkpoint: data/checkpoints/coco_dinosaur_base14_dinov2.ckpt}
+  videosaur_dinov2:         # or videosaur_dino with videosaur-ytvis.ckpt (DINO ViT-B/16, 224 px)
+    dtype: bfloat16
+    extra: {checkpoint: data/checkpoints/videosaur_ytvis_dinov2.ckpt}
 encode:
   batch_size: 64
   threads: 0
@@ -50,7 +58,7 @@ encode:
 sweep:
   suites: [metaworld, libero]   # one render.<suite> or ingest.<suite> section each
   encoders: [resnet50, r3m_resnet50, dinov2_vitb14, dinov2_vitb14_dense, vc1_base, theia_base_cdiv,
-             dinosaur_star, videosaur_star]
+             dinosaur_dinov2, dinosaur_star, videosaur_dinov2, videosaur_star]
   seeds: [0, 1, 2]
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
 # DINOSAUR* and VIDEOSAUR*: slot attention over frozen DINOv2 ViT-B/14, retrained on robot video
@@ -60,8 +68,8 @@ sweep:
 #     - {path: data/robot_video/bridge_v2, format: lerobot, weight: 1.0}
 #     - {path: data/robot_video/fractal, format: lerobot, weight: 1.0}
 #     - {path: data/robot_video/droid, format: lerobot, weight: 1.0}
-# The released DINOSAUR (COCO) and VIDEOSAUR (YT-VIS) load as encoders `dinosaur_dinov2` and
-# `videosaur_dinov2` with `extra: {checkpoint: <the .ckpt>}`.
+# The released DINOSAUR (COCO) and VIDEOSAUR (YT-VIS) are the encoders `dinosaur_dinov2` and
+# `videosaur_dinov2` above.
 pretrain:
   dinosaur_star:
     model: dinosaur
