@@ -330,7 +330,11 @@ def report(
 @app.command()
 @clear_errors
 def deploy(
-    policy: Annotated[Path, typer.Option(help="A trained policy's checkpoint folder.")],
+    policy: Annotated[
+        Path,
+        typer.Option(help="A trained policy's checkpoint folder (the train stage's, or the "
+                     "pretrained_model folder of lerobot-train --policy.type=manirep_act)."),
+    ],
     encoder: Annotated[
         str, typer.Option(help="Its encoder: a name under `encoders:` or `pretrain:`, or blind.")
     ],
@@ -408,11 +412,11 @@ def deploy(
     try:
         run = build_deployment(cfg, encoder, policy, arm, tuple(camera_key or ()), limits_from,
                                margin, max_step)  # fmt: skip
-        known = run.runner.bundle.instructions
-        only = known[0] if len(known) == 1 else None
+        known = run.runner.instructions  # None: a LeRobot policy, any instruction
+        only = known[0] if known and len(known) == 1 else None
         task = instruction or getattr(arm, "instruction", None) or only
         if task is None:
-            raise InputError(f"pass --instruction: the policy knows {known}")
+            raise InputError(f"pass --instruction: the policy knows {known or 'any text'}")
         report = run.run(task, steps, fps, dry_run, log)
     finally:
         arm.disconnect()

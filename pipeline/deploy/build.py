@@ -7,6 +7,7 @@ from typing import Any
 
 from pipeline.config import Params
 from pipeline.deploy.clamp import JointClamp
+from pipeline.deploy.lerobot_runner import LeRobotRunner, is_lerobot_policy
 from pipeline.deploy.loop import Deployment
 from pipeline.deploy.robot_io import RobotIO
 from pipeline.errors import InputError
@@ -34,12 +35,17 @@ def joint_clamp(bundle: PolicyBundle, limits_from: Path | None, margin: float,
     if limits_from is None:
         norm = bundle.action_norm
         return JointClamp.from_normalizer(norm.mean, norm.std, max_step)
+    return store_clamp(limits_from, len(bundle.action_norm.mean), margin, max_step)
+
+
+def store_clamp(limits_from: Path, action_dim: int, margin: float, max_step: float) -> JointClamp:
+    """Limits of a demo store's actions, widened by `margin`."""
     from pipeline.demos.reader import DemoStore
 
     actions = DemoStore(limits_from).array("action")[:]
-    if actions.shape[1] != len(bundle.action_norm.mean):
+    if actions.shape[1] != action_dim:
         raise InputError(f"{limits_from} holds {actions.shape[1]}-D actions; the policy outputs "
-                         f"{len(bundle.action_norm.mean)}")  # fmt: skip
+                         f"{action_dim}")  # fmt: skip
     return JointClamp.from_actions(actions, margin, max_step)
 
 
@@ -54,7 +60,11 @@ def build_deployment(
     max_step: float = 0.0,
 ) -> Deployment:
     """A `Deployment` of the checkpoint `policy` on `robot` (connected). The encoder is built from
-    `params` by name as in the encode stage, and must be the one the policy was trained on."""
+    `params` by name as in the encode stage, and must be the one the policy was trained on. A
+    LeRobot `pretrained_model` folder of the plugin's policy runs through `LeRobotRunner`."""
+    if is_lerobot_policy(policy):
+        return lerobot_deployment(params, encoder_name, policy, robot, cameras, limits_from,
+                                  margin, max_step)  # fmt: skip
     bundle = load_checkpoint(policy)
     encoder = None
     if encoder_name != BLIND:
@@ -71,6 +81,36 @@ def build_deployment(
     io = RobotIO.for_policy(robot, policy_cameras(bundle, cameras), cfg.proprio_dim, cfg.action_dim)
     clamp = joint_clamp(bundle, limits_from, margin, max_step)
     return Deployment(robot, PolicyRunner(bundle, aggregate=True), encoder, io, clamp)
+
+
+def lerobot_deployment(
+    params: Params,
+    encoder_name: str,
+    policy: Path,
+    robot: Any,
+    cameras: tuple[str, ...],
+    limits_from: Path | None,
+    margin: float,
+    max_step: float,
+) -> Deployment:
+    """A `Deployment` of a policy trained by `lerobot-train --policy.type=manirep_act`: its token
+    columns name the cameras, and the encoder must give tokens of their shape."""
+    if encoder_name == BLIND:
+        raise InputError(f"{policy} reads feature tokens: name the encoder they came from")
+    runner = LeRobotRunner(policy)
+    family, options = params.encoder_options(encoder_name)
+    encoder = build_encoder(family, options)
+    runner.check_tokens(encoder.name, encoder.token_shape)
+    chosen = cameras or runner.cameras
+    if len(chosen) != len(runner.cameras):
+        raise InputError(f"the policy reads {len(runner.cameras)} camera(s) "
+                         f"({list(runner.cameras)}); got {list(chosen)}")  # fmt: skip
+    io = RobotIO.for_policy(robot, chosen, runner.proprio_dim, runner.action_dim)
+    if limits_from is None:
+        clamp = JointClamp.from_normalizer(*runner.action_stats(), max_step)
+    else:
+        clamp = store_clamp(limits_from, runner.action_dim, margin, max_step)
+    return Deployment(robot, runner, encoder, io, clamp)
 
 
 def make_robot(kind: str, port: str, cameras: dict[str, str], size: tuple[int, int], fps: int,

@@ -2,7 +2,8 @@
 
 The encoder is the same frozen encoder object the encode stage ran (built from the same params),
 and the policy runs through the same `PolicyRunner` as the evaluate stage (history, chunk queue,
-temporal aggregation), so what the arm gets is what a rollout would have done.
+temporal aggregation), so what the arm gets is what a rollout would have done; a policy trained
+by `lerobot-train` with our plugin runs through its own processors (`LeRobotRunner`).
 Shape legend: V views, N tokens, D dim, P proprio, A action.
 """
 
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.deploy.clamp import JointClamp
+from pipeline.deploy.lerobot_runner import LeRobotRunner
 from pipeline.deploy.robot_io import RobotIO
 from pipeline.encoders.base import FrozenEncoder
 from pipeline.errors import InputError, RunFailed
@@ -58,7 +60,7 @@ class Deployment:
     """A trained policy, its frozen encoder (None: blind) and the robot it drives."""
 
     robot: Any  # a LeRobot `Robot`, connected
-    runner: PolicyRunner
+    runner: PolicyRunner | LeRobotRunner
     encoder: FrozenEncoder | None
     io: RobotIO
     clamp: JointClamp
@@ -87,8 +89,8 @@ class Deployment:
             log: Path | None = None, pace: bool = True) -> DeployReport:  # fmt: skip
         """`steps` control steps at `fps` (held with sleeps unless not `pace`); with `dry_run`,
         nothing is sent to the robot."""
-        known = self.runner.bundle.instructions
-        if instruction not in known:
+        known = self.runner.instructions  # None: the policy embeds any instruction
+        if known is not None and instruction not in known:
             raise InputError(f"the policy was not trained on {instruction!r}; it knows {known}")
         if fps <= 0 or steps <= 0:
             raise InputError(f"fps and steps must be positive, got fps={fps}, steps={steps}")

@@ -31,6 +31,11 @@ class PolicyRunner:
         self._task_index = {text: i for i, text in enumerate(bundle.instructions)}
         self.reset(1)
 
+    @property
+    def instructions(self) -> list[str]:
+        """The instructions the policy was trained on (it acts on these only)."""
+        return self.bundle.instructions
+
     def reset(self, n_envs: int) -> None:
         """`n_envs` environments, all starting new episodes."""
         self.n = n_envs

@@ -62,3 +62,59 @@ def test_a_dataset_without_feature_columns_is_refused_by_name(tiny_store, tmp_pa
     done = lerobot_train(plain, tmp_path / "run")
     assert done.returncode != 0
     assert "observation.features.<camera>" in done.stdout + done.stderr
+
+
+@pytest.fixture(scope="module")
+def lite0_trained(tiny_store, tmp_path_factory) -> Path:
+    """The plugin's policy trained by lerobot-train on real Lite0 tokens of the tiny store."""
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.features.encode import encode_store
+    from pipeline.zoo import build_encoder
+
+    folder = tmp_path_factory.mktemp("plugin_lite0")
+    options = EncoderOptions(image_size=64)
+    encode_store(DemoStore(tiny_store), build_encoder("efficientnet_lite0", options), options,
+                 folder / "lite0.zarr", progress=False)  # fmt: skip
+    dataset = export_lerobot(tiny_store, folder / "lite0", features=folder / "lite0.zarr")
+    done = lerobot_train(dataset, folder / "run")
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return folder / "run" / "checkpoints" / "000003" / "pretrained_model"
+
+
+def test_deploy_runs_a_lerobot_trained_policy_through_its_own_processors(tiny_store, lite0_trained):
+    import numpy as np
+
+    from pipeline.config import Params
+    from pipeline.deploy.build import build_deployment
+    from pipeline.deploy.lerobot_runner import LeRobotRunner
+    from pipeline.deploy.replay import ReplayRobot, ReplayRobotConfig
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.errors import InputError
+    from pipeline.zoo import build_encoder
+
+    options = EncoderOptions(image_size=64)
+    params = Params(encoders={"efficientnet_lite0": options, "kmeans_slots": options})
+    robot = ReplayRobot(ReplayRobotConfig(store=str(tiny_store), episode=1))
+    robot.connect()
+    run = build_deployment(params, "efficientnet_lite0", lite0_trained, robot, limits_from=tiny_store)
+    report = run.run(robot.instruction, steps=6, fps=30, dry_run=False, pace=False)
+    assert report.steps == 6 and len(robot.sent) == 6
+    np.testing.assert_array_equal(np.stack(robot.sent), np.stack(report.actions))
+    # the same policy and processors, fed the recorded frames directly
+    store, runner = DemoStore(tiny_store), LeRobotRunner(lite0_trained)
+    encoder = build_encoder("efficientnet_lite0", options)
+    runner.reset(1)
+    start = int(store.episodes["start"][1])
+    for t in range(6):
+        views = [encoder.encode(store.array(f"frames/{c}")[start + t][None], None)
+                 for c in runner.cameras]  # fmt: skip
+        proprio = store.array("proprio")[start + t][None]
+        expected = runner.act(np.stack(views, axis=1), proprio, [robot.instruction])[0]
+        want = np.clip(expected, run.clamp.low, run.clamp.high)
+        np.testing.assert_allclose(robot.sent[t], want, rtol=1e-5, atol=1e-5)
+    # slots of another shape are refused before anything is sent
+    other = ReplayRobot(ReplayRobotConfig(store=str(tiny_store), episode=1))
+    other.connect()
+    with pytest.raises(InputError, match="tokens of shape"):
+        build_deployment(params, "kmeans_slots", lite0_trained, other)
+    assert not other.sent
