@@ -38,7 +38,7 @@ class LeRobotRunner:
         kind = json.loads((folder / "config.json").read_text())["type"]
         if kind != PLUGIN_TYPE:
             raise InputError(f"{folder} holds a LeRobot {kind!r} policy; deploy runs "
-                             f"{PLUGIN_TYPE!r} policies (over frozen features) or ours")  # fmt: skip
+                             f"{PLUGIN_TYPE!r} ones (over frozen features) or ours")  # fmt: skip
         try:
             from lerobot_policy_manirep.modeling_manirep_act import ManirepActPolicy
         except ImportError:
@@ -47,7 +47,9 @@ class LeRobotRunner:
         from lerobot.policies.factory import make_pre_post_processors
 
         self.policy = ManirepActPolicy.from_pretrained(folder).eval()
-        self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=str(folder))
+        self.pre, self.post = make_pre_post_processors(
+            self.policy.config, pretrained_path=str(folder)
+        )
         config = self.policy.config
         self.feature_keys = list(config.token_features)
         self.cameras = tuple(k.removeprefix(FEATURE_PREFIX) for k in self.feature_keys)

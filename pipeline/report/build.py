@@ -26,8 +26,8 @@ from pipeline.report.paired import (
     compare_to_reference,
     comparison_metrics,
     difference_markdown,
-    median_width_ratio,
     load_episodes,
+    median_width_ratio,
     policy_comparisons,
     success_intervals,
 )

@@ -124,7 +124,9 @@ def stratified_bootstrap(
     return weighted_intervals(point, resampled_means(values, resamples, rng), weights, confidence)
 
 
-def resampled_means(values: list[np.ndarray], resamples: int, rng: np.random.Generator) -> np.ndarray:
+def resampled_means(
+    values: list[np.ndarray], resamples: int, rng: np.random.Generator
+) -> np.ndarray:
     """(R, S) stratum means, each stratum resampled with replacement within itself."""
     means = np.empty((resamples, len(values)))  # (R, S)
     for s, v in enumerate(values):

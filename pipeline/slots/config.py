@@ -316,7 +316,7 @@ class PretrainConfig(SlotArch):
                              f"{self.backbone} has no final norm")  # fmt: skip
         if self.sim_target == "keys" and self.backbone not in VITS:
             raise InputError(f"sim_target: keys reads a ViT's attention keys; {self.backbone} has "
-                             f"none (use one of {list(VITS)}, or sim_target: features)")  # fmt: skip
+                             f"none (use one of {list(VITS)} or sim_target: features)")  # fmt: skip
         if self.threads < 0:
             raise InputError(f"threads must be >= 0 (0: every core), got {self.threads}")
         if not 0.0 < self.holdout_fraction < 1.0:

@@ -96,7 +96,8 @@ def test_deploy_runs_a_lerobot_trained_policy_through_its_own_processors(tiny_st
     params = Params(encoders={"efficientnet_lite0": options, "kmeans_slots": options})
     robot = ReplayRobot(ReplayRobotConfig(store=str(tiny_store), episode=1))
     robot.connect()
-    run = build_deployment(params, "efficientnet_lite0", lite0_trained, robot, limits_from=tiny_store)
+    run = build_deployment(params, "efficientnet_lite0", lite0_trained, robot,
+                           limits_from=tiny_store)  # fmt: skip
     report = run.run(robot.instruction, steps=6, fps=30, dry_run=False, pace=False)
     assert report.steps == 6 and len(robot.sent) == 6
     np.testing.assert_array_equal(np.stack(robot.sent), np.stack(report.actions))

@@ -141,7 +141,8 @@ def test_a_release_loads_at_its_own_size_and_gives_masks(release, frame, tmp_pat
     grouper = encoder.model.corrector if name.startswith("videosaur") else encoder.model.grouper
     assert grouper.norm_hidden  # VIDEOSAUR's slot attention: the GRU gets the normed slots
     assert encoder.backbone.preprocess.crop == size and encoder.mask_shape == (slots, grid, grid)
-    prefix = "encoder.module.backbone.model." if name.startswith("videosaur") else "encoder.backbone.model."
+    video = name.startswith("videosaur")
+    prefix = "encoder.module.backbone.model." if video else "encoder.backbone.model."
     released = state[f"{prefix}blocks.11.attn.qkv.weight"]
     assert torch.equal(vit.blocks[11].attn.qkv.weight, released)
     assert vit.pos_embed.shape == (1, 1 + grid * grid, D)  # 518 px kept, or resampled to 224
