@@ -219,7 +219,8 @@ def build_report(
         charts += suite_charts
     kept = _copy_images(images, out)
     videos = [Path(os.path.relpath(v, out)) for root in evals.values()
-              for v in sorted(root.glob("*/*/videos/*.mp4"))]  # fmt: skip
+              for v in sorted(root.glob("*/*/videos/*.mp4"))
+              if not v.parent.parent.name.startswith(".")]  # an unfinished evaluation's: skipped
     runs = [r for found in summaries.values() for rows in found.values() for r in rows]
     seeds = max(len(rows) for found in summaries.values() for rows in found.values())
     id_episodes = max(r["conditions"].get("id", {}).get("episodes") or 0 for r in runs)

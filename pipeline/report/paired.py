@@ -257,8 +257,10 @@ def policy_comparisons(
 
 
 def median_width_ratio(table: dict[str, dict[str, Comparison]]) -> float | None:
-    """The median over every cell of paired over unpaired interval width; None for no cells."""
-    ratios = [v.width_ratio for row in table.values() for v in row.values()]
+    """The median over the cells of paired over unpaired interval width; cells whose unpaired
+    interval has no width (every resample alike) are left out; None when no cell is left."""
+    ratios = [v.width_ratio for row in table.values() for v in row.values()
+              if v.unpaired.hi > v.unpaired.lo]  # fmt: skip
     return float(np.median(ratios)) if ratios else None
 
 

@@ -164,3 +164,10 @@ def test_the_unpaired_interval_of_correlated_outcomes_is_wider():
     assert cell.unpaired.value == pytest.approx(cell.difference.value)
     assert cell.width_ratio < 0.8
     assert median_width_ratio({"enc": found}) < 0.8
+
+
+def test_cells_without_any_spread_are_left_out_of_the_width_ratio():
+    ref = rows("ref", lambda *k: True)
+    enc = rows("enc", lambda *k: True)  # every episode alike: no interval has width
+    found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 200)
+    assert median_width_ratio({"enc": found}) is None
