@@ -3,8 +3,10 @@
 Jobs run on a fixed set of env slots: an episode ends at its first success or at the horizon,
 and its slot starts the next job at once. Every step the encoder and the policy see the envs that
 are running as one batch (each env its own stream), so no env waits for the slowest episode of a
-wave and no finished env is encoded. The scripted expert can stand in for the policy, which tests
-the loop, the seeding and the success bookkeeping against the expert's known success rate.
+wave and no finished env is encoded. Envs render only where something reads the frames: an actor
+with an encoder, or the video of a filmed episode. The scripted expert can stand in for the
+policy, which tests the loop, the seeding and the success bookkeeping against the expert's known
+success rate.
 Shape legend: B env slots, E of them running, V views, N tokens, D dim, A action.
 """
 
@@ -49,6 +51,11 @@ class Episode:
 class Actor(Protocol):
     """What drives the envs: a trained policy behind its encoder, or the scripted expert."""
 
+    @property
+    def sees_frames(self) -> bool:
+        """Whether `act` reads the observations' frames (if not, envs skip their renders)."""
+        ...
+
     def reset(self, n_envs: int) -> None: ...
 
     def restart(self, envs: list[int]) -> None: ...
@@ -62,6 +69,7 @@ class ExpertActor:
     """Each env's own scripted expert (None tells the worker to use it)."""
 
     timings: dict[str, float] = {}
+    sees_frames = False  # the experts act on the simulator state
 
     def reset(self, n_envs: int) -> None:
         self.n = n_envs
@@ -83,6 +91,11 @@ class PolicyActor:
     encoder: FrozenEncoder | None  # None for the blind policy
     cameras: tuple[str, ...]
     timings: dict[str, float] = field(default_factory=lambda: defaultdict(float))
+
+    @property
+    def sees_frames(self) -> bool:
+        """The blind policy reads proprio and the instruction only."""
+        return self.encoder is not None
 
     def reset(self, n_envs: int) -> None:
         self.runner.reset(n_envs)
@@ -172,17 +185,20 @@ def start_jobs(
     slots: list[int],
     pending: list[tuple[int, Job]],
     film: tuple[str | None, int],
+    sees_frames: bool = True,
 ) -> dict[int, Running]:
     """Reset the env of each free slot in `slots` to the next pending job (taken from the end of
-    `pending`); `film` = (camera, n): the first n jobs are filmed. Slots left over stay idle."""
+    `pending`); `film` = (camera, n): the first n jobs are filmed. Slots left over stay idle.
+    Without `sees_frames` only filmed envs render."""
     taken = [(slot, *pending.pop()) for slot in slots[: len(pending)]]
-    for slot, _, job in taken:
-        hosts[slot].send("reset", job.task, job.seed)
     camera, n_films = film
+    filmed = {order: bool(camera) and order < n_films for _, order, _ in taken}
+    for slot, order, job in taken:
+        hosts[slot].send("reset", job.task, job.seed, sees_frames or filmed[order])
     started = {}
     for slot, order, job in taken:
         obs, value = hosts[slot].receive()
-        frames = [obs.frames[camera]] if camera and order < n_films else None
+        frames = [obs.frames[camera]] if filmed[order] else None
         started[slot] = Running(order, job, obs, value, time.perf_counter(), frames=frames)
     return started
 
@@ -193,12 +209,15 @@ def step_running(
     actions: list[np.ndarray | None],
     horizon: int,
     camera: str | None,
+    sees_frames: bool = True,
 ) -> list[int]:
     """One env step in every running slot (all sent, then all received; `actions` in slot
-    order); returns the slots whose episode just ended (success or horizon)."""
+    order); returns the slots whose episode just ended (success or horizon). Without
+    `sees_frames` only filmed envs render."""
     live = sorted(running)
     for slot, action in zip(live, actions):
-        hosts[slot].send("step", action)
+        render = sees_frames or running[slot].frames is not None
+        hosts[slot].send("step", action, render)
     ended = []
     for slot in live:
         r = running[slot]
@@ -229,18 +248,19 @@ def run_rollouts(
     actor.reset(len(hosts))
     bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
     t0 = time.perf_counter()
-    running = start_jobs(hosts, list(range(len(hosts))), pending, (video_camera, videos))
+    film, sees = (video_camera, videos), getattr(actor, "sees_frames", True)
+    running = start_jobs(hosts, list(range(len(hosts))), pending, film, sees)
     env_seconds += time.perf_counter() - t0
     while running:
         live = sorted(running)
         actions = actor.act([running[s].obs for s in live],
                             [instructions[running[s].job.task] for s in live], live)  # fmt: skip
         t0 = time.perf_counter()
-        ended = step_running(hosts, running, actions, horizon, video_camera)
+        ended = step_running(hosts, running, actions, horizon, video_camera, sees)
         for slot in ended:
             done = running.pop(slot)
             finished.append((done, done.episode(condition)))
-        restarted = start_jobs(hosts, ended, pending, (video_camera, videos))
+        restarted = start_jobs(hosts, ended, pending, film, sees)
         env_seconds += time.perf_counter() - t0
         if restarted:
             actor.restart(sorted(restarted))

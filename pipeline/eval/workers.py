@@ -4,7 +4,9 @@ Each env slot (an `EnvHost`) owns one env at a time (rebuilt when task or scene 
 a worker process serves several slots, across conditions (`use` moves a slot to another scene
 spec, so an evaluation starts its processes once). A slot answers `reset`,
 `step` (apply an action) and `expert` (apply its own scripted expert's action), and returns what
-the policy side needs: one frame (and segmentation map) per camera, proprio, state, success.
+the policy side needs: one frame (and segmentation map) per camera, proprio, state, success. A
+call may ask for no frames (`render=False`: a blind policy or the expert, on an env that is not
+filmed), which leaves out the renders, the largest cost of a step.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ if TYPE_CHECKING:
 class Observation:
     """What an env shows after a reset or a step."""
 
-    frames: dict[str, np.ndarray]  # camera -> (H, W, 3) uint8
+    frames: dict[str, np.ndarray]  # camera -> (H, W, 3) uint8; {} when not rendered
     seg: dict[str, np.ndarray] | None  # camera -> (H, W) uint8
     proprio: np.ndarray  # (P,)
     state: np.ndarray  # (S,)
@@ -54,23 +56,26 @@ class EnvHost:
         self.spec, self.scenes = spec, ConditionScene.of(spec)
         self.cache, self.env, self.state = EnvCache(self.scenes), None, None
 
-    def observe(self, success: bool = False) -> Observation:
+    def observe(self, success: bool = False, render: bool = True) -> Observation:
+        """What the env shows now; without `render`, no frames and no segmentation."""
+        if not render:
+            return Observation({}, None, self.env.proprio(), self.state, success)
         seg = self.env.segment() if self.scenes.settings.segmentation else None
         return Observation(self.env.render(), seg, self.env.proprio(), self.state, success)
 
-    def reset(self, task: str, seed: int) -> tuple[Observation, str]:
+    def reset(self, task: str, seed: int, render: bool = True) -> tuple[Observation, str]:
         value = self.scenes.draw(task, seed)
         self.env = self.cache.get(task, value)
         self.state = self.env.reset(seed)
-        return self.observe(), value
+        return self.observe(render=render), value
 
-    def step(self, action: np.ndarray | None) -> Observation:
+    def step(self, action: np.ndarray | None, render: bool = True) -> Observation:
         """Apply `action`, or the scripted expert's action when it is None."""
         if action is None:
             action = self.env.expert_action(self.state)
         step = self.env.step(action)
         self.state = step.state
-        return self.observe(step.success)
+        return self.observe(step.success, render)
 
     def close(self) -> None:
         self.cache.close()

@@ -103,6 +103,41 @@ def test_a_finished_env_starts_the_next_job_and_is_never_acted_for(tiny_store):
     assert [len(clip) for _, clip in videos] == [e.steps + 1 for e in episodes[:3]]
 
 
+class FrameSpy(ExpertActor):
+    """The expert, counting the observations it was handed with and without frames."""
+
+    def __init__(self, sees_frames: bool) -> None:
+        self.sees_frames = sees_frames
+        self.with_frames = self.without = 0
+
+    def act(self, observations, instructions, envs):
+        seen = sum(bool(o.frames) for o in observations)
+        self.with_frames, self.without = self.with_frames + seen, self.without + len(envs) - seen
+        return super().act(observations, instructions, envs)
+
+
+def test_envs_render_only_for_an_actor_that_reads_frames_or_a_filmed_episode(tiny_store):
+    """An actor that reads no frames gets none (but the filmed episode still gets its video),
+    and the episodes are the same as with a render every step: rendering moves no state."""
+    demos = DemoStore(tiny_store)
+    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
+    args = (demos.attrs["instructions"], 150, "id")
+    hosts = start_hosts(0, 2, SceneSpec("metaworld", "id", "train", demo_settings(demos)))
+    seeing, blind = FrameSpy(True), FrameSpy(False)
+    try:
+        film = {"videos": 1, "video_camera": "corner2", "progress": False}
+        rendered, clips, _ = run_rollouts(hosts, jobs, seeing, *args, **film)
+        unrendered, blind_clips, _ = run_rollouts(hosts, jobs, blind, *args, **film)
+    finally:
+        for host in hosts:
+            host.close()
+    assert [(e.success, e.steps) for e in unrendered] == [(e.success, e.steps) for e in rendered]
+    assert seeing.without == 0 and seeing.with_frames == sum(e.steps for e in rendered)
+    assert blind.with_frames == rendered[0].steps  # only the filmed first job rendered
+    assert blind.without == sum(e.steps for e in rendered[1:])
+    assert (blind_clips[0][1] == clips[0][1]).all()
+
+
 def test_expert_evaluation_writes_tables(tiny_store, tmp_path):
     params = Params(evaluate=EVAL)
     summary = evaluate(params, EXPERT, 0, tmp_path / "e", tiny_store, progress=False)
