@@ -248,7 +248,7 @@ def run_rollouts(
     actor.reset(len(hosts))
     bar = tqdm(total=len(jobs), desc=f"rollouts {condition}", unit="ep", disable=not progress)
     t0 = time.perf_counter()
-    film, sees = (video_camera, videos), getattr(actor, "sees_frames", True)
+    film, sees = (video_camera, videos), actor.sees_frames
     running = start_jobs(hosts, list(range(len(hosts))), pending, film, sees)
     env_seconds += time.perf_counter() - t0
     while running:

@@ -55,6 +55,10 @@ class MixedActor:
         self.timings = inner.timings
         self.expert_texts = {TASKS[t] for t in EXPERT_TASKS}
 
+    @property
+    def sees_frames(self) -> bool:
+        return self.inner.sees_frames
+
     def reset(self, n_envs: int) -> None:
         self.inner.reset(n_envs)
 
