@@ -273,14 +273,19 @@ def pretrain_killed_after(cfg, out: Path, demos: Path, cache: Path, saves: int, 
     return torch.load(resume.resume_folder(out) / resume.STATE, weights_only=True)
 
 
-def test_videosaur_resumes_exactly_in_both_phases(tiny_store, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("ema_decay", [0.0, 0.9], ids=["live-weights", "weight-average"])
+def test_videosaur_resumes_exactly_in_both_phases(
+    tiny_store, tmp_path, monkeypatch, capsys, ema_decay
+):
     from safetensors.torch import load_file
 
     from pipeline.slots.config import PretrainConfig
     from pipeline.slots.pretrain import pretrain
     from pipeline.slots.resume import resume_folder
 
-    cfg = PretrainConfig(**SLOTS, model="videosaur", image_steps=4, clip_lr=1e-4)
+    cfg = PretrainConfig(
+        **SLOTS, model="videosaur", image_steps=4, clip_lr=1e-4, ema_decay=ema_decay
+    )
     pretrain(cfg, tmp_path / "whole", tiny_store, tmp_path / "cache", progress=False)
     whole = load_file(tmp_path / "whole" / "model.safetensors")
     # saves: image phase steps 3 and 4 (its end), clip phase steps 3 and 6 (its end)

@@ -243,6 +243,10 @@ class PretrainConfig(SlotArch):
     masks uniform (mask_max 0.133); the same 3.2k steps of a 100k schedule split them at ~1.7k."""
     grad_clip: float = 0.0
     """Global gradient-norm clip; 0 disables (paper: none)."""
+    ema_decay: float = 0.0
+    """Keep an exponential moving average of the weights with this decay per step (0.999: about
+    the last 1,000 steps); the average is what is scored and saved at the end of each phase.
+    0 disables (paper: none)."""
     seed: int = 0
     """Seed of initialisation, splits and batches."""
     threads: int = 1
@@ -325,6 +329,8 @@ class PretrainConfig(SlotArch):
             raise InputError(f"lr must be positive, got {self.lr}")
         if self.weight_decay < 0 or self.grad_clip < 0 or self.warmup_steps < 0:
             raise InputError("weight_decay, grad_clip and warmup_steps must be >= 0")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise InputError(f"ema_decay must be in [0, 1) (0: off), got {self.ema_decay}")
         if self.warmup_steps >= self.steps:
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"

@@ -1,14 +1,14 @@
 """Resume checkpoints of slot pretraining: what the training loop needs to go on exactly.
 
 Every `checkpoint_every` steps (and at the end of each phase) the loop writes
-`<out>/../.<name>.resume/state.pt`, through a temporary name and `os.replace`: the model, optimiser
-and schedule state, the phase and step, every RNG the loop draws from (torch, numpy, Python
-`random`, each clip sampler's generator, which also picks the crop views; the crop boxes are a
-pure function of their seed), the curve rows so far, and a fingerprint of the config and the
-feature cache. A run that finds a checkpoint with its own fingerprint goes on from it and ends
-with the same weights and curves as a run that was never stopped; one with another fingerprint
-starts over and says so. `torch.load(path, weights_only=True)` reads it (tensors, numbers,
-strings, lists, dicts).
+`<out>/../.<name>.resume/state.pt`, through a temporary name and `os.replace`: the model, its
+weight average if the run keeps one, optimiser and schedule state, the phase and step, every RNG
+the loop draws from (torch, numpy, Python `random`, each clip sampler's generator, which also
+picks the crop views; the crop boxes are a pure function of their seed), the curve rows so far,
+and a fingerprint of the config and the feature cache. A run that finds a checkpoint with its own
+fingerprint goes on from it and ends with the same weights and curves as a run that was never
+stopped; one with another fingerprint starts over and says so. `torch.load(path,
+weights_only=True)` reads it (tensors, numbers, strings, lists, dicts).
 """
 
 from __future__ import annotations
@@ -123,6 +123,7 @@ class ResumeCheckpoint:
         model: nn.Module,
         optimizer: torch.optim.Optimizer,
         schedule: torch.optim.lr_scheduler.LRScheduler,
+        average: nn.Module | None = None,
     ) -> tuple[int, Rows, Rows]:
         """(step, curve rows, log window) to go on from in `phase` of `steps` steps. A checkpoint
         of this phase is loaded into the model, optimiser, schedule and every RNG; one of a later
@@ -135,6 +136,8 @@ class ResumeCheckpoint:
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         schedule.load_state_dict(saved["scheduler"])
+        if average is not None:
+            average.load_state_dict(saved["average"])
         set_rng_state(saved["rng"], self.samplers)
         return int(saved["step"]), list(self.curves[phase]), list(saved["window"])
 
@@ -147,6 +150,7 @@ class ResumeCheckpoint:
         schedule: torch.optim.lr_scheduler.LRScheduler,
         curve: Rows,
         window: Rows,
+        average: nn.Module | None = None,
     ) -> None:
         """Write the state after `step` steps of `phase` (temporary name, then `os.replace`)."""
         self.curves = [*self.curves[:phase], list(curve)]
@@ -162,6 +166,8 @@ class ResumeCheckpoint:
             "scheduler": schedule.state_dict(),
             "rng": rng_state(self.samplers),
         }
+        if average is not None:
+            state["average"] = average.state_dict()
         self.folder.mkdir(parents=True, exist_ok=True)
         tmp = self.folder / f"{STATE}.{os.getpid()}.tmp"
         torch.save(plain(state), tmp)

@@ -6,7 +6,8 @@ the mean over patches of the largest slot weight; 1/K while slots are still symm
 with the loss, which shows when slots split. With a `ResumeCheckpoint` the loop saves its state
 every `checkpoint_every` steps and goes on from a saved one (see resume.py). Under torchrun every
 rank draws the same batch and trains on its slice (DDP averages the gradients); rank 0 logs,
-scores and saves.
+scores and saves. With `ema_decay`, torch's `AveragedModel` keeps a moving average of the weights,
+which is what is scored and what the phase ends with.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from collections.abc import Callable
 
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm.auto import tqdm
 
 from pipeline.scale.distributed import Dist, LossOf, ddp, shard_rows
@@ -28,6 +30,22 @@ def lr_factor(step: int, warmup: int, total: int) -> float:
     if step < warmup:
         return (step + 1) / warmup
     return max(0.0, (total - step) / max(1, total - warmup))
+
+
+def weight_average(model: nn.Module, decay: float) -> AveragedModel | None:
+    """A moving average of `model`'s parameters with `decay` per update (None for decay 0)."""
+    if decay <= 0:
+        return None
+    return AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay))
+
+
+def take_average(model: nn.Module, average: AveragedModel | None) -> None:
+    """Copy the averaged parameters into `model` (nothing without an average)."""
+    if average is None:
+        return
+    with torch.no_grad():
+        for live, mean in zip(model.parameters(), average.module.parameters(), strict=True):
+            live.copy_(mean)
 
 
 def train(
@@ -45,7 +63,8 @@ def train(
     With `score` and `cfg.score_every`, every that many steps the row also gets `score(model)`
     (held-out segmentation scores), run in eval mode on a forked RNG so training is unchanged.
     With `checkpoint`, training goes on from its saved state of `phase` and saves its state every
-    `cfg.checkpoint_every` steps and after the last step."""
+    `cfg.checkpoint_every` steps and after the last step. With `cfg.ema_decay` the scores are the
+    moving average's, and `model` ends with the averaged weights."""
     torch.manual_seed(cfg.seed)
     opt = torch.optim.AdamW(
         model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), weight_decay=cfg.weight_decay
@@ -54,8 +73,9 @@ def train(
         opt, lambda s: lr_factor(s, cfg.warmup_steps, cfg.schedule_steps or cfg.steps)
     )
     first, curve, window = 0, [], []
+    average = weight_average(model, cfg.ema_decay)
     if checkpoint is not None:
-        first, curve, window = checkpoint.restore(phase, cfg.steps, model, opt, sched)
+        first, curve, window = checkpoint.restore(phase, cfg.steps, model, opt, sched, average)
     model.train()
     net = ddp(LossOf(model), dist, find_unused=True)
     started = time.perf_counter()
@@ -71,22 +91,25 @@ def train(
             nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
         sched.step()
+        if average is not None:
+            average.update_parameters(model)
         window.append(dist.mean_logs(logs))
         if (step + 1) % cfg.log_every == 0 or step + 1 == cfg.steps:
             row = {k: sum(w[k] for w in window) / len(window) for k in window[0]}
             row.update(step=step + 1, lr=opt.param_groups[0]["lr"])  # no clock: outputs repeat
             scoring = cfg.score_every and (step + 1) % cfg.score_every == 0
             if score is not None and scoring and dist.main:
-                row.update(scored(model, score))
+                row.update(scored(model if average is None else average.module, score))
             curve.append({k: round(v, 6) if isinstance(v, float) else v for k, v in row.items()})
             bar.set_postfix(loss=f"{row['loss']:.4f}", mask_max=f"{row['mask_max']:.3f}")
             window = []
         if checkpoint is not None and dist.main and (
             (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps
         ):
-            checkpoint.save(phase, step + 1, model, opt, sched, curve, window)
+            checkpoint.save(phase, step + 1, model, opt, sched, curve, window, average)
         bar.update(1)
     bar.close()
+    take_average(model, average)  # also when a checkpoint saved at the last step was restored
     model.eval()
     seconds = time.perf_counter() - started
     return curve, (cfg.steps - first) / seconds if first < cfg.steps else 0.0
