@@ -126,6 +126,10 @@ class TrainSettings:
     """Steps between validation losses."""
     checkpoint_every: int = 500
     """Steps between resumable checkpoints."""
+    bf16: bool = False
+    """bfloat16 autocast for the training steps (the validation loss and the saved weights stay
+    float32). On a CPU with AVX-512 BF16 it trained the dense-grid BAKU about 2x, the slot one
+    1.5x and the global one 1.2x faster (docs/benchmarks.md); without it, it can be slower."""
 
     def __post_init__(self) -> None:
         check_positive(self, ("steps", "batch_size", "eval_every", "checkpoint_every"))

@@ -131,7 +131,8 @@ def train_policy(
             part["valid_count"] = batch["valid"].sum().to(dist.device)
             part["batch_total"] = settings.batch_size
             # DDP averages over ranks: scaled by the world, the slices' sums make the batch's mean
-            loss = net(part) * dist.world
+            with torch.autocast(torch.device(dist.device).type, torch.bfloat16, settings.bf16):
+                loss = net(part) * dist.world
             optim.zero_grad(set_to_none=True)
             loss.backward()
             loss = dist.mean(loss)

@@ -2,7 +2,8 @@
 
 Run: `pytest tests/bench/bench_policies.py -m bench -s`. For each token kind (Lite0 global 1 x 1280,
 dense 36 x 112, k-means slots 8 x 112) it prints each policy's samples/s (median of 3 timed runs
-of a few AdamW steps) and its ratio to BAKU's, measured in the same run.
+of a few AdamW steps) and its ratio to BAKU's, measured in the same run; and BAKU's samples/s
+with `train.bf16` (bfloat16 autocast) against float32, interleaved.
 """
 
 from __future__ import annotations
@@ -34,16 +35,21 @@ def batch_for(cfg, seed: int = 0) -> dict[str, torch.Tensor]:
             "valid": torch.ones(b, h, c, dtype=torch.bool)}  # fmt: skip
 
 
-def samples_per_second(model: torch.nn.Module, batch: dict) -> float:
+def samples_per_second(model: torch.nn.Module, batch: dict, bf16: bool = False) -> float:
     optim = torch.optim.AdamW(model.parameters(), lr=1e-4)
     model.train()
-    model.loss(batch).backward()  # warm-up
-    began = time.perf_counter()
-    for _ in range(STEPS):
-        loss = model.loss(batch)
+
+    def step() -> None:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss = model.loss(batch)
         optim.zero_grad()
         loss.backward()
         optim.step()
+
+    step()  # warm-up
+    began = time.perf_counter()
+    for _ in range(STEPS):
+        step()
     return STEPS * BATCH / (time.perf_counter() - began)
 
 
@@ -66,3 +72,22 @@ def test_each_policy_trains_at_the_default_size(kind):
         f"{name} {speed[name]:.0f} samples/s ({sizes[name] / 1e6:.1f} M parameters, "
         f"{speed[name] / speed['baku']:.2f}x BAKU)" for name in speed))  # fmt: skip
     assert all(v > 0 for v in speed.values())
+
+
+@pytest.mark.bench
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_bf16_autocast_against_float32(kind):
+    torch.set_num_threads(2)
+    train = load_params(REPO / "params.yaml").train
+    n, d = KINDS[kind]
+    cfg = from_fields(BakuConfig, train, kind=kind, tokens=n, token_dim=d, **SHAPES)
+    torch.manual_seed(0)
+    model, batch = policy_for(cfg), batch_for(cfg)
+    runs: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(RUNS):  # interleaved, so both sides see the same load
+        for bf16 in runs:
+            runs[bf16].append(samples_per_second(model, batch, bf16))
+    fp32, bf16 = (statistics.median(runs[x]) for x in (False, True))
+    print(f"\n{kind}: BAKU float32 {fp32:.0f} samples/s, bf16 {bf16:.0f} samples/s, "
+          f"ratio {bf16 / fp32:.2f}")  # fmt: skip
+    assert fp32 > 0 and bf16 > 0

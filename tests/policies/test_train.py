@@ -95,6 +95,32 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
         torch.testing.assert_close(x, y, msg=k)
 
 
+def test_bf16_autocasts_the_training_steps_only_and_saves_float32_weights(
+    tiny_store, features, tmp_path, monkeypatch
+):
+    real, autocast = BakuPolicy.loss, []
+
+    def loss(self, batch):
+        autocast.append((self.training, torch.is_autocast_enabled("cpu")))
+        return real(self, batch)
+
+    monkeypatch.setattr(BakuPolicy, "loss", loss)
+    runs = {}
+    for bf16 in (False, True):
+        autocast.clear()
+        out = tmp_path / f"bf16-{bf16}"
+        runs[bf16] = fit_policy(
+            params(bf16=bf16), "efficientnet_lite0", 0, tiny_store, features, out, progress=False
+        )
+        training = {on for train, on in autocast if train}
+        validation = {on for train, on in autocast if not train}
+        assert training == {bf16} and validation == {False}
+    a, b = (load_checkpoint(tmp_path / f"bf16-{x}" / "policy").model for x in (False, True))
+    assert all(v.dtype == torch.float32 for v in b.state_dict().values() if v.is_floating_point())
+    assert any(not torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters(), strict=True))
+    assert runs[True]["val_loss"] == pytest.approx(runs[False]["val_loss"], rel=0.1)
+
+
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(tiny_store, features, tmp_path, monkeypatch):
     real = BakuPolicy.loss
     calls = {"n": 0}
