@@ -107,7 +107,7 @@ train:
   val_fraction: 0.1
   eval_every: 100
   checkpoint_every: 500
-  bf16: true        # bfloat16 autocast for the training steps: dense 1.5x, slots 1.3x faster here
+  bf16: false       # true: bfloat16 autocast, dense 1.5x faster here but lower success (docs/results.md)
   text_model: all-MiniLM-L6-v2
   threads: 0
   launcher: python  # torchrun: `nproc` data-parallel processes (DDP)
