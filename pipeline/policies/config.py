@@ -128,8 +128,9 @@ class TrainSettings:
     """Steps between resumable checkpoints."""
     bf16: bool = False
     """bfloat16 autocast for the training steps (the validation loss and the saved weights stay
-    float32). On a CPU with AVX-512 BF16 it trained the dense-grid BAKU about 2x, the slot one
-    1.5x and the global one 1.2x faster (docs/benchmarks.md); without it, it can be slower."""
+    float32). On a CPU with AVX-512 BF16 it trained the dense-grid BAKU about 2x, the slot and
+    global ones 1.2-1.5x faster (docs/benchmarks.md), but its policies lost a few successes
+    against float32 ones (docs/results.md); without AVX-512 BF16 it can be slower."""
 
     def __post_init__(self) -> None:
         check_positive(self, ("steps", "batch_size", "eval_every", "checkpoint_every"))

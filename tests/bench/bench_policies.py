@@ -53,14 +53,19 @@ def samples_per_second(model: torch.nn.Module, batch: dict, bf16: bool = False) 
     return STEPS * BATCH / (time.perf_counter() - began)
 
 
-@pytest.mark.bench
-@pytest.mark.parametrize("kind", list(KINDS))
-def test_each_policy_trains_at_the_default_size(kind):
+def default_size(kind: str) -> dict[str, BakuConfig | ActConfig]:
+    """BAKU and ACT at the default profile's sizes over `kind` tokens (2 torch threads set)."""
     torch.set_num_threads(2)
     train = load_params(REPO / "params.yaml").train
     n, d = KINDS[kind]
-    configs = {"baku": from_fields(BakuConfig, train, kind=kind, tokens=n, token_dim=d, **SHAPES),
-               "act": from_fields(ActConfig, train.act, kind=kind, tokens=n, token_dim=d, **SHAPES)}  # fmt: skip
+    return {"baku": from_fields(BakuConfig, train, kind=kind, tokens=n, token_dim=d, **SHAPES),
+            "act": from_fields(ActConfig, train.act, kind=kind, tokens=n, token_dim=d, **SHAPES)}  # fmt: skip
+
+
+@pytest.mark.bench
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_each_policy_trains_at_the_default_size(kind):
+    configs = default_size(kind)
     assert set(configs) == set(POLICIES.names())
     speed = {}
     for name, cfg in configs.items():
@@ -77,10 +82,7 @@ def test_each_policy_trains_at_the_default_size(kind):
 @pytest.mark.bench
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_bf16_autocast_against_float32(kind):
-    torch.set_num_threads(2)
-    train = load_params(REPO / "params.yaml").train
-    n, d = KINDS[kind]
-    cfg = from_fields(BakuConfig, train, kind=kind, tokens=n, token_dim=d, **SHAPES)
+    cfg = default_size(kind)["baku"]
     torch.manual_seed(0)
     model, batch = policy_for(cfg), batch_for(cfg)
     runs: dict[bool, list[float]] = {False: [], True: []}
