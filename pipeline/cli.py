@@ -722,7 +722,9 @@ def ingest_libero_command(
         typer.Option(help="A camera to render (repeat for more) [default: agentview]."),
     ] = None,
     size: Annotated[int, typer.Option(min=16, help="Image height and width in pixels.")] = 128,
-    quality: Annotated[str, typer.Option(help="Render quality: fast, balanced or default.")] = "fast",
+    quality: Annotated[
+        str, typer.Option(help="Render quality: light, fast, balanced or default.")
+    ] = "fast",
     segmentation: Annotated[bool, typer.Option(help="Also store entity-id maps.")] = True,
     demos: Annotated[
         int | None, typer.Option(min=1, help="Keep the first N demos of each file [default: all].")

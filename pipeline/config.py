@@ -108,9 +108,9 @@ class RenderConfig:
     """Cameras rendered at every step, one frame each."""
     resolution: tuple[int, int] = (128, 128)
     """Image height and width in pixels."""
-    quality: Literal["fast", "balanced", "default"] = "fast"
-    """fast: no shadows, anti-aliasing or reflections; balanced: reflections; default: the suite's
-    look."""
+    quality: Literal["light", "fast", "balanced", "default"] = "fast"
+    """fast: no shadows, anti-aliasing or reflections; light: fast with decimated visual meshes
+    and smaller textures (same physics); balanced: reflections; default: the suite's look."""
     segmentation: bool = True
     """Also store a ground-truth entity-id map per camera and step."""
     seed: int = 0
@@ -157,7 +157,7 @@ class IngestConfig:
     """Cameras re-rendered at every recorded state."""
     resolution: tuple[int, int] = (128, 128)
     """Image height and width in pixels."""
-    quality: Literal["fast", "balanced", "default"] = "fast"
+    quality: Literal["light", "fast", "balanced", "default"] = "fast"
     """As `render.<suite>.quality`."""
     segmentation: bool = True
     """Also store a ground-truth entity-id map per camera and step."""

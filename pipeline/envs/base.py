@@ -26,8 +26,8 @@ def require_known(
         raise InputError(f"unknown {what}(s) {unknown}; valid: {', '.join(known)}")
 
 
-Quality = Literal["fast", "balanced", "default"]
-QUALITIES: tuple[str, ...] = ("fast", "balanced", "default")
+Quality = Literal["light", "fast", "balanced", "default"]
+QUALITIES: tuple[str, ...] = ("light", "fast", "balanced", "default")
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,8 @@ class RenderSettings:
 
     Quality `fast` turns off shadows, anti-aliasing and reflections (about 10 ms a frame on a CPU),
     `balanced` keeps reflections (about 16 ms), `default` is the suite's own look (about 140 ms).
+    `light` is `fast` drawn with decimated visual meshes and smaller textures (`mesh_lod`; same
+    physics, about half of `fast`'s time in MetaWorld); LIBERO's `fast` is already `light`.
     """
 
     cameras: tuple[str, ...]

@@ -189,7 +189,7 @@ class LiberoEnv:
         self.settings = settings
         self._starts = init_states(self.task, episodes)
         edits = (scene_edit,) if scene_edit is not None else ()
-        if settings.quality == "fast":
+        if settings.quality in ("fast", "light"):
             edits += (lighten,)  # decimated visual meshes: same physics, a quarter of the time
         self._env = build_problem(self.task, edits)
         self.instruction = " ".join(self._env.parsed_problem["language_instruction"])

@@ -1,11 +1,12 @@
-"""Lighter visual assets for the `fast` render quality: decimated visual meshes, smaller textures.
+"""Lighter visual assets for the `light` render quality (and LIBERO's `fast`): decimated visual
+meshes, smaller textures.
 
 A software renderer spends its time on vertices; LIBERO's scanned and modelled meshes hold about
-a million of them per scene. For `fast`, every mesh drawn only by visual geoms (no collision, so
-physics is untouched) is replaced before compile by a quadric decimation of itself
-(`fast_simplification`), keeping `KEEP` of its faces (at least `MIN_FACES`), with texture
-coordinates carried over from the nearest original face; 2-D image textures over `MAX_TEXTURE`
-pixels a side are downscaled. Decimations are cached once per asset, keyed by the file's hash,
+a million of them per scene, MetaWorld's Sawyer arm about 67 thousand faces. Every mesh drawn
+only by visual geoms (no collision, so physics is untouched) is replaced before compile by a
+quadric decimation of itself (`fast_simplification`), keeping `KEEP` of its faces (at least
+`MIN_FACES`), with texture coordinates carried over from the nearest original face; 2-D image
+textures over `MAX_TEXTURE` pixels a side are downscaled. Decimations are cached once per asset, keyed by the file's hash,
 its scale and the settings, under `$MANIREP_CACHE` (default `~/.cache/manirep`)/meshes.
 Shape legend: V vertices, F faces, T texture coordinates, 3 = xyz (or a triangle's corners).
 """
@@ -132,6 +133,15 @@ def visual_only_meshes(spec: mujoco.MjSpec) -> list[Any]:
     ]  # fmt: skip
 
 
+def asset_path(spec: mujoco.MjSpec, file: str, folder: str, root: str | None = None) -> str:
+    """`file` as an absolute path: MJCF resolves a relative asset file against the spec's
+    `folder` (its meshdir or texturedir), itself relative to the model file's directory, or to
+    `root` for a spec read from a string."""
+    if os.path.isabs(file):
+        return file
+    return os.path.join(root or spec.modelfiledir or "", folder or "", file)
+
+
 def _replace(mesh: Any, lod: dict[str, np.ndarray]) -> None:
     mesh.file = ""
     mesh.scale = [1.0, 1.0, 1.0]
@@ -142,10 +152,10 @@ def _replace(mesh: Any, lod: dict[str, np.ndarray]) -> None:
         mesh.userfacetexcoord = lod["facetex"].reshape(-1).tolist()
 
 
-def _shrink_texture(texture: Any) -> None:
+def _shrink_texture(texture: Any, path: str) -> None:
     from PIL import Image
 
-    with Image.open(texture.file) as image:
+    with Image.open(path) as image:
         rgb = image.convert("RGB")
         if max(rgb.size) <= MAX_TEXTURE:
             return
@@ -156,16 +166,18 @@ def _shrink_texture(texture: Any) -> None:
     texture.data = np.asarray(small, dtype=np.uint8).tobytes()
 
 
-def lighten(spec: mujoco.MjSpec) -> int:
+def lighten(spec: mujoco.MjSpec, root: str | None = None) -> int:
     """Swap the spec's visual-only meshes for their decimations and shrink its image textures;
-    returns how many meshes were decimated."""
+    returns how many meshes were decimated. `root`: where relative asset files are, for a spec
+    read from a string (default: the model file's directory)."""
     decimated = 0
     for mesh in visual_only_meshes(spec):
-        lod = lod_mesh(str(mesh.file), np.asarray(mesh.scale))
+        path = asset_path(spec, str(mesh.file), spec.meshdir, root)
+        lod = lod_mesh(path, np.asarray(mesh.scale))
         if lod is not None:
             _replace(mesh, lod)
             decimated += 1
     for texture in spec.textures:
         if texture.file and texture.type == mujoco.mjtTexture.mjTEXTURE_2D:
-            _shrink_texture(texture)
+            _shrink_texture(texture, asset_path(spec, str(texture.file), spec.texturedir, root))
     return decimated

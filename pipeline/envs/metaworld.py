@@ -24,6 +24,7 @@ from pipeline.envs.metaworld_tasks import (
     TABLE_BODIES,
     canonical_task,
 )
+from pipeline.envs.mesh_lod import lighten
 from pipeline.envs.metaworld_tabletop import METAWORLD_TABLETOP
 from pipeline.envs.render import CameraRig, apply_quality
 from pipeline.errors import InputError
@@ -50,6 +51,19 @@ def check_tasks(tasks: tuple[str, ...]) -> tuple[str, ...]:
 def check_cameras(cameras: tuple[str, ...]) -> None:
     """An unknown camera is an error listing the valid ones."""
     require_known("MetaWorld camera", cameras, CAMERAS)
+
+
+def _with_light_meshes(scene_edit: SceneEdit | None, settings: RenderSettings) -> SceneEdit | None:
+    """The condition's scene edit, followed by decimated visual meshes for the `light` quality."""
+    if settings.quality != "light":
+        return scene_edit
+
+    def edit(spec: mujoco.MjSpec) -> None:
+        if scene_edit is not None:
+            scene_edit(spec)
+        lighten(spec)
+
+    return edit
 
 
 def _env_class(task: str, scene_edit: SceneEdit | None) -> type:
@@ -124,7 +138,7 @@ class MetaWorldEnv:
         check_cameras(settings.cameras)
         self.settings = settings
         self.instruction = INSTRUCTIONS.get(self.task, self.task.replace("-", " "))
-        self._env = _env_class(self.task, scene_edit)()
+        self._env = _env_class(self.task, _with_light_meshes(scene_edit, settings))()
         self._env._partially_observable = False
         # the observation space was cached while the goal was hidden; drop it, or every step
         # clips the goal entries of the state to zero

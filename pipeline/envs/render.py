@@ -13,7 +13,8 @@ from pipeline.envs.base import RenderSettings
 from pipeline.errors import InputError
 
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
-SHADOWLESS = ("fast", "balanced")  # qualities that render without shadows
+SHADOWLESS = ("light", "fast", "balanced")  # qualities that render without shadows
+FLAT = ("light", "fast")  # qualities that render without reflections
 
 
 def apply_quality(model: mujoco.MjModel, settings: RenderSettings) -> None:
@@ -32,7 +33,7 @@ def _scene_flags(renderer: mujoco.Renderer, settings: RenderSettings) -> None:
     flags = renderer.scene.flags
     if settings.quality in SHADOWLESS:
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-    if settings.quality == "fast":
+    if settings.quality in FLAT:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
 
 

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
+from pipeline.envs.mesh_lod import lighten
 from pipeline.envs.render import CameraRig, apply_quality
 from pipeline.envs.so100_experts import make_expert
 from pipeline.envs.so100_scene import (
@@ -26,6 +27,7 @@ from pipeline.envs.so100_scene import (
     GRIP_SITE_OFFSET,
     HAND,
     READY_QPOS,
+    arm_assets,
     base_spec,
 )
 from pipeline.envs.so100_tabletop import SO100_TABLETOP, entity_table, grip_quat
@@ -70,6 +72,8 @@ class SO100Env:
         add_objects(spec, self.definition)
         if scene_edit is not None:
             scene_edit(spec)
+        if settings.quality == "light":
+            lighten(spec, str(arm_assets()))  # decimated visual meshes; the same physics
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         apply_quality(self.model, settings)

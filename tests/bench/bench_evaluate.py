@@ -41,9 +41,12 @@ def tree_at(commit: str, into: Path) -> Path:
     return into
 
 
-def probe(tree: Path, mode: str, workload: tuple[int, ...], cwd: Path) -> dict:
+def probe(
+    tree: Path, mode: str, workload: tuple[int, ...], cwd: Path, quality: str = "fast"
+) -> dict:
     """One timed run of the probe with `tree`'s `pipeline` first on the path."""
-    env = {**os.environ, "PYTHONPATH": str(tree), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env = {**os.environ, "PYTHONPATH": str(tree), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "MANIREP_PROBE_QUALITY": quality}  # fmt: skip
     done = subprocess.run([sys.executable, str(PROBE), mode, *map(str, workload)], cwd=cwd,
                           env=env, capture_output=True, text=True, timeout=1800)  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
@@ -71,3 +74,23 @@ def test_evaluate_against_the_old_loop_and_a_bare_loop(tmp_path):
         print(f"  new / bare {rate['new'] / rate['bare']:.2f}")
         timings = runs["new"][0].get("timings", {})
         print("  new, where the time went (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))
+
+
+@pytest.mark.bench
+def test_light_quality_against_fast(tmp_path):
+    """The default profile's evaluate work rendered `light` against `fast`, this tree, one run."""
+    workload = WORKLOADS["default profile: 4 per task, 12 envs, 2 workers"]
+    runs: dict[str, list[dict]] = {"fast": [], "light": []}
+    for _ in range(REPEATS):
+        for quality in runs:
+            runs[quality].append(probe(REPO, "pipeline", workload, tmp_path, quality))
+    steps = {quality: {r["steps"] for r in rs} for quality, rs in runs.items()}
+    assert steps["fast"] == steps["light"], f"the qualities did different work: {steps}"
+    rate = {quality: statistics.median(r["steps"] / r["seconds"] for r in rs)
+            for quality, rs in runs.items()}  # fmt: skip
+    print(f"\nlight against fast: {next(iter(steps['fast']))} env steps, median of {REPEATS}")
+    for quality, rs in runs.items():
+        env = statistics.median(r["timings"]["env"] for r in rs)
+        print(f"  {quality:5s} {rate[quality]:6.1f} env steps/s (env {env:.1f} s)")
+    print(f"  light / fast {rate['light'] / rate['fast']:.2f}")
+    assert rate["light"] > rate["fast"]

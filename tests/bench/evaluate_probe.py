@@ -7,6 +7,7 @@ them, `envs` env slots over `workers` processes. The encoder and the policy run 
 every running env; the executed action is the scripted expert's on button-press and drawer-open
 (which then succeed early) and the untrained policy's on hammer (which runs to the horizon), so
 both sides do the same env steps. Prints one JSON line: seconds, env steps, episodes, successes.
+The render quality is `fast`, or `MANIREP_PROBE_QUALITY` where set (this tree's qualities only).
 
 Usage: python tests/bench/evaluate_probe.py {pipeline|bare} JOBS_PER_TASK ENVS WORKERS HORIZON
 """
@@ -14,6 +15,7 @@ Usage: python tests/bench/evaluate_probe.py {pipeline|bare} JOBS_PER_TASK ENVS W
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -24,6 +26,7 @@ TASKS = {"button-press": "press the button", "drawer-open": "open the drawer",
          "hammer": "hammer the nail"}  # fmt: skip
 EXPERT_TASKS = {"button-press", "drawer-open"}
 CAMERA = "corner2"
+QUALITY = os.environ.get("MANIREP_PROBE_QUALITY", "fast")
 
 
 def policy_actor():
@@ -82,7 +85,7 @@ def through_the_pipeline(per_task: int, envs: int, workers: int, horizon: int) -
     from pipeline.eval.rollout import run_rollouts
     from pipeline.eval.workers import start_hosts
 
-    settings = RenderSettings((CAMERA,), 128, 128, "fast", False)
+    settings = RenderSettings((CAMERA,), 128, 128, QUALITY, False)
     actor = MixedActor(policy_actor())
     try:  # this tree's signature; the older tree measured beside it took the parts
         from pipeline.envs.scenes import SceneSpec
@@ -111,7 +114,7 @@ def bare(per_task: int, envs: int, horizon: int) -> dict:
     from pipeline.envs.base import RenderSettings
     from pipeline.envs.metaworld import MetaWorldEnv
 
-    settings = RenderSettings((CAMERA,), 128, 128, "fast", False)
+    settings = RenderSettings((CAMERA,), 128, 128, QUALITY, False)
     actor = policy_actor()
     encoder, runner = actor.encoder, actor.runner
     all_jobs = jobs(per_task)
