@@ -6,8 +6,9 @@ a million of them per scene, MetaWorld's Sawyer arm about 67 thousand faces. Eve
 only by visual geoms (no collision, so physics is untouched) is replaced before compile by a
 quadric decimation of itself (`fast_simplification`), keeping `KEEP` of its faces (at least
 `MIN_FACES`), with texture coordinates carried over from the nearest original face; 2-D image
-textures over `MAX_TEXTURE` pixels a side are downscaled. Decimations are cached once per asset, keyed by the file's hash,
-its scale and the settings, under `$MANIREP_CACHE` (default `~/.cache/manirep`)/meshes.
+textures over `MAX_TEXTURE` pixels a side are downscaled. Decimations are cached once per asset,
+keyed by the file's hash, its scale and the settings, under `$MANIREP_CACHE` (default
+`~/.cache/manirep`)/meshes.
 Shape legend: V vertices, F faces, T texture coordinates, 3 = xyz (or a triangle's corners).
 """
 
