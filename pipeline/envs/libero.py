@@ -33,7 +33,7 @@ from pipeline.envs.libero_tasks import (
 from pipeline.envs.libero_experts import EXPERT_TASKS, make_expert
 from pipeline.envs.libero_tabletop import LIBERO_TABLETOP
 from pipeline.envs.mesh_lod import lighten
-from pipeline.envs.render import CameraRig, apply_quality
+from pipeline.envs.render import DECIMATED, CameraRig, apply_quality
 from pipeline.envs.tabletop import top_level_roots
 from pipeline.errors import InputError
 
@@ -189,7 +189,7 @@ class LiberoEnv:
         self.settings = settings
         self._starts = init_states(self.task, episodes)
         edits = (scene_edit,) if scene_edit is not None else ()
-        if settings.quality in ("fast", "light"):
+        if settings.quality in (*DECIMATED, "fast"):  # LIBERO is unusable at full meshes
             edits += (lighten,)  # decimated visual meshes: same physics, a quarter of the time
         self._env = build_problem(self.task, edits)
         self.instruction = " ".join(self._env.parsed_problem["language_instruction"])

@@ -26,7 +26,7 @@ from pipeline.envs.metaworld_tasks import (
 )
 from pipeline.envs.mesh_lod import lighten
 from pipeline.envs.metaworld_tabletop import METAWORLD_TABLETOP
-from pipeline.envs.render import CameraRig, apply_quality
+from pipeline.envs.render import DECIMATED, CameraRig, apply_quality
 from pipeline.errors import InputError
 
 SceneEdit = Callable[[mujoco.MjSpec], None]
@@ -55,7 +55,7 @@ def check_cameras(cameras: tuple[str, ...]) -> None:
 
 def _with_light_meshes(scene_edit: SceneEdit | None, settings: RenderSettings) -> SceneEdit | None:
     """The condition's scene edit, followed by decimated visual meshes for the `light` quality."""
-    if settings.quality != "light":
+    if settings.quality not in DECIMATED:
         return scene_edit
 
     def edit(spec: mujoco.MjSpec) -> None:

@@ -15,6 +15,7 @@ from pipeline.errors import InputError
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
 SHADOWLESS = ("light", "fast", "balanced")  # qualities that render without shadows
 FLAT = ("light", "fast")  # qualities that render without reflections
+DECIMATED = ("light",)  # qualities drawn with decimated visual meshes (`mesh_lod.lighten`)
 
 
 def apply_quality(model: mujoco.MjModel, settings: RenderSettings) -> None:

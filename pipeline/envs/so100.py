@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
 from pipeline.envs.mesh_lod import lighten
-from pipeline.envs.render import CameraRig, apply_quality
+from pipeline.envs.render import DECIMATED, CameraRig, apply_quality
 from pipeline.envs.so100_experts import make_expert
 from pipeline.envs.so100_scene import (
     ARM,
@@ -72,7 +72,7 @@ class SO100Env:
         add_objects(spec, self.definition)
         if scene_edit is not None:
             scene_edit(spec)
-        if settings.quality == "light":
+        if settings.quality in DECIMATED:
             lighten(spec, str(arm_assets()))  # decimated visual meshes; the same physics
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
