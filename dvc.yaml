@@ -21,6 +21,7 @@ stages:
         - pipeline/scale/ray_cluster.py
         - pipeline/integrity.py
         - pipeline/mapping.py
+        - pipeline/precision.py
         - pipeline/policies/__init__.py
         - pipeline/policies/config.py
         - pipeline/registry.py
@@ -56,6 +57,7 @@ stages:
         - pipeline/scale/ray_cluster.py
         - pipeline/integrity.py
         - pipeline/mapping.py
+        - pipeline/precision.py
         - pipeline/policies/__init__.py
         - pipeline/policies/config.py
         - pipeline/registry.py
@@ -99,6 +101,7 @@ stages:
       - pipeline/scale/ray_encode.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/policies/__init__.py
       - pipeline/policies/config.py
       - pipeline/registry.py
@@ -155,6 +158,7 @@ stages:
       - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
@@ -202,6 +206,7 @@ stages:
       - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
@@ -249,6 +254,7 @@ stages:
       - pipeline/scale/ray_rollouts.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/seeding.py
       - pipeline/slots/__init__.py
@@ -303,6 +309,7 @@ stages:
       - pipeline/scale/ray_rollouts.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/seeding.py
       - pipeline/slots/__init__.py
@@ -358,6 +365,7 @@ stages:
       - pipeline/scale/ray_cluster.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/slots/__init__.py
       - pipeline/slots/config.py
@@ -406,6 +414,7 @@ stages:
       - pipeline/scale/ray_rollouts.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/registry.py
       - pipeline/seeding.py
       - pipeline/slots/__init__.py
@@ -447,6 +456,7 @@ stages:
       - pipeline/scale/__init__.py
       - pipeline/scale/ray_cluster.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/policies/__init__.py
       - pipeline/policies/config.py
       - pipeline/registry.py
@@ -505,6 +515,7 @@ stages:
         - pipeline/scale/ray_cluster.py
         - pipeline/integrity.py
         - pipeline/mapping.py
+        - pipeline/precision.py
         - pipeline/policies/__init__.py
         - pipeline/policies/config.py
         - pipeline/registry.py
@@ -544,6 +555,7 @@ stages:
       - pipeline/scale/ray_encode.py
       - pipeline/integrity.py
       - pipeline/mapping.py
+      - pipeline/precision.py
       - pipeline/policies/__init__.py
       - pipeline/policies/config.py
       - pipeline/registry.py

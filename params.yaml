@@ -70,6 +70,7 @@ pretrain:
     crop_min_scale: 0.5
     log_every: 50
     score_every: 400
+    bf16: auto                # bfloat16 only on CPUs with it (AVX-512 BF16, AMX); float32 elsewhere
 
   # The DINOSAUR-style model is left out of the default run for time (its pretraining, 3 policies
   # and their rollouts add about 20 min on 2 cores): uncomment it and add `dinosaur` to

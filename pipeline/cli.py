@@ -641,7 +641,8 @@ def pretrain(
         return
     learned, kmeans = result.get("learned", {}), result.get("kmeans", {})
     typer.echo(
-        f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s, loss "
+        f"{name}: {result['steps']} steps at {result['steps_per_second']} steps/s "
+        f"({result['precision']} on {result['hardware']}), loss "
         f"{result['final_loss']:.4f}; FG-ARI {learned.get('fg_ari')} "
         f"(k-means {kmeans.get('fg_ari')}), "
         f"mBO {learned.get('mbo')} (k-means {kmeans.get('mbo')})"

@@ -30,6 +30,7 @@ from pipeline.policies.config import ActConfig, BakuConfig, TrainSettings
 from pipeline.policies.data import BatchSampler, PolicyData, split_episodes
 from pipeline.policies.normalize import Normalizer
 from pipeline.policies.registry import policy_for
+from pipeline.precision import use_bf16
 from pipeline.scale.distributed import Dist, LossOf, ddp, shard
 from pipeline.storage import digest_json
 
@@ -114,6 +115,7 @@ def train_policy(
     dist.barrier()
     step, log = _resume(work, request, model, optim)
     net = ddp(LossOf(model), dist)
+    bf16 = use_bf16(settings.bf16, dist.device, "policy training")
     bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step",
                disable=not (progress and dist.main))  # fmt: skip
     wait = compute = 0.0
@@ -131,7 +133,7 @@ def train_policy(
             part["valid_count"] = batch["valid"].sum().to(dist.device)
             part["batch_total"] = settings.batch_size
             # DDP averages over ranks: scaled by the world, the slices' sums make the batch's mean
-            with torch.autocast(torch.device(dist.device).type, torch.bfloat16, settings.bf16):
+            with torch.autocast(torch.device(dist.device).type, torch.bfloat16, bf16):
                 loss = net(part) * dist.world
             optim.zero_grad(set_to_none=True)
             loss.backward()

@@ -20,6 +20,7 @@ from typing import Literal
 
 from pipeline.errors import InputError
 from pipeline.mapping import check_positive
+from pipeline.precision import Bf16Setting
 
 MODELS = ("dinosaur", "videosaur")
 BACKBONES = ("efficientnet_lite0", "dinov2_vitb14", "dino_vitb16")
@@ -235,8 +236,11 @@ class PretrainConfig(SlotArch):
     """Linear warm-up steps (paper: 2,500)."""
     steps: int = 3000
     """Optimiser steps; the rate decays linearly to 0 after warm-up (paper: 100k)."""
-    bf16: bool = True
-    """bfloat16 autocast for training steps on the CPU (1.6-2.4x faster; softmax stays float32)."""
+    bf16: Bf16Setting = "auto"
+    """bfloat16 autocast for the training steps (softmax stays float32): `auto` uses it where the
+    device multiplies bf16 natively (a CPU with AVX-512 BF16 or AMX: 1.6-2.4x faster than
+    float32; a bf16 GPU) and float32 elsewhere, where bf16 was about 10x slower (AVX2 only);
+    `true` / `false` force it. The metrics record which ran (`precision`)."""
     schedule_steps: int = 100_000
     """Length of the linear decay schedule; 0 means `steps`. Larger values train on the first part
     of a longer schedule (the paper's 100k). Measured here: decaying to 0 over 3k steps kept the

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import InputError
+from pipeline.precision import precision_record, use_bf16
 from pipeline.scale.distributed import Dist
 from pipeline.slots.augment import CropViews
 from pipeline.slots.checkpoint import build_model, save_checkpoint
@@ -300,6 +301,9 @@ def pretrain(
     ranks under torchrun, which train alongside and write nothing)."""
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
+    bf16 = use_bf16(cfg.bf16, dist.device, "slot pretraining")
+    precision = precision_record(cfg.bf16, bf16, dist.device)
+    cfg = dataclasses.replace(cfg, bf16=bf16)  # the run, its resume key and its config: what ran
     sources, weights = open_sources(cfg, demos)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size,
                               final_norm=cfg.backbone_final_norm,
@@ -359,6 +363,7 @@ def pretrain(
         "steps": cfg.steps,
         "processes": dist.world,
         "steps_per_second": round(steps_per_second, 3),
+        **precision,
         "final_loss": last["loss"],
         "final_mask_max": last["mask_max"],
         "cache_frames": len(cache.features),

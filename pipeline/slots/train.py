@@ -20,6 +20,7 @@ from torch import nn
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm.auto import tqdm
 
+from pipeline.precision import use_bf16
 from pipeline.scale.distributed import Dist, LossOf, ddp, shard_rows
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.resume import ResumeCheckpoint
@@ -78,12 +79,13 @@ def train(
         first, curve, window = checkpoint.restore(phase, cfg.steps, model, opt, sched, average)
     model.train()
     net = ddp(LossOf(model), dist, find_unused=True)
+    bf16 = use_bf16(cfg.bf16, dist.device, warn=False)  # pretrain() has resolved and warned
     started = time.perf_counter()
     bar = tqdm(total=cfg.steps, initial=first, desc=f"pretrain {cfg.model}", unit="step",
                disable=not (progress and dist.main))  # fmt: skip
     for step in range(first, cfg.steps):
         batch = shard_rows(sample(cfg.batch_size), dist)
-        with torch.autocast(batch.device.type, dtype=torch.bfloat16, enabled=cfg.bf16):
+        with torch.autocast(batch.device.type, dtype=torch.bfloat16, enabled=bf16):
             loss, logs = net(batch)
         opt.zero_grad(set_to_none=True)
         loss.backward()

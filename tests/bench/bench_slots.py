@@ -1,9 +1,12 @@
-"""Slot-model training throughput: steps/s from the feature cache vs the backbone every step.
+"""Slot-model training throughput: steps/s from the feature cache vs the backbone every step,
+and bfloat16 autocast against float32 for the default profile's slot model.
 
-Run: `pytest tests/bench/bench_slots.py -m bench -s`. Both loops run the same DINOSAUR step
-(batch 32, K=8, Lite0 stride-16 features at 224 px, bf16 autocast, 1 thread); one reads cached
-features, the other runs the frozen backbone on the batch's frames first. Prints the ratio
-(the cache is worth it when the ratio is well above 1), and k-means slot encoding frames/s.
+Run: `pytest tests/bench/bench_slots.py -m bench -s`. Both loops of the first run the same
+DINOSAUR step (batch 32, K=8, Lite0 stride-16 features at 224 px, the precision `bf16: auto`
+picks, 1 thread); one reads cached features, the other runs the frozen backbone on the batch's
+frames first. Prints the ratio (the cache is worth it when the ratio is well above 1), and
+k-means slot encoding frames/s. `-k precision` times the default VIDEOSAUR-style step of
+params.yaml in both precisions, interleaved, and checks that `auto` picks the faster one.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import numpy as np
 import pytest
 import torch
 
+from pipeline.config import pretrain_section
+from pipeline.precision import cpu_capability, use_bf16
 from pipeline.slots.checkpoint import build_model
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.data import build_backbone
@@ -22,9 +27,10 @@ from pipeline.slots.data import build_backbone
 STEPS, BATCH = 8, 32
 
 
-def _median_step(model, opt, batch_fn, bf16: bool = True) -> float:
+def _median_step(model, opt, batch_fn, bf16: bool | None = None, steps: int = STEPS) -> float:
+    bf16 = use_bf16("auto") if bf16 is None else bf16
     times = []
-    for _ in range(STEPS):
+    for _ in range(steps):
         started = time.perf_counter()
         batch = batch_fn()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -33,7 +39,7 @@ def _median_step(model, opt, batch_fn, bf16: bool = True) -> float:
         loss.backward()
         opt.step()
         times.append(time.perf_counter() - started)
-    return statistics.median(times[2:])
+    return statistics.median(times[1:])
 
 
 @pytest.mark.bench
@@ -52,6 +58,32 @@ def test_cached_features_vs_backbone_every_step():
         f"backbone every step {1 / t_backbone:.2f} steps/s, ratio {t_backbone / t_cache:.2f}x"
     )
     assert t_backbone > t_cache
+
+
+@pytest.mark.bench
+@pytest.mark.parametrize("phase", ["frames", "clips"])
+def test_precision_auto_picks_the_faster_one_for_the_default_slot_model(phase):
+    torch.set_num_threads(1)
+    cfg = pretrain_section("params.yaml", "videosaur")
+    backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size)
+    n_patches = backbone.grid[0] * backbone.grid[1]
+    torch.manual_seed(0)
+    model = build_model(cfg, backbone.dim, n_patches)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr)
+    clips = phase == "clips"
+    batch, frames = (cfg.batch_size, cfg.clip_len) if clips else (cfg.batch_size * cfg.clip_len, 1)
+    features = torch.randn(batch, frames, n_patches, backbone.dim)
+    runs = {False: [], True: []}
+    for _ in range(3):  # interleaved, so that both precisions see the same machine load
+        for bf16 in runs:
+            runs[bf16].append(_median_step(model, opt, lambda: features, bf16, steps=4))
+    fp32, bf16 = (statistics.median(runs[x]) for x in (False, True))
+    auto = use_bf16("auto")
+    print(f"\n{cfg.model} {phase} phase, batch {batch} x {frames}, 1 thread, {cpu_capability()}: "
+          f"float32 {1 / fp32:.2f} steps/s, bf16 {1 / bf16:.2f} steps/s, "
+          f"bf16 / float32 speed {fp32 / bf16:.2f}x; auto picks {'bf16' if auto else 'float32'}")
+    picked, other = (bf16, fp32) if auto else (fp32, bf16)
+    assert picked <= 1.1 * other
 
 
 @pytest.mark.bench
