@@ -88,3 +88,18 @@ def test_the_default_profile_leaves_the_choice_to_the_hardware():
     params = yaml.safe_load(open("params.yaml"))
     for name, section in params["pretrain"].items():
         assert from_mapping(PretrainConfig, section).bf16 == "auto", name
+
+
+def test_a_bf16_encoder_without_native_support_warns_once(monkeypatch, capsys):
+    import numpy as np
+
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.zoo import build_encoder
+
+    monkeypatch.setattr(precision, "native_bf16", lambda device="cpu": False)
+    options = EncoderOptions(image_size=32, dtype="bfloat16", random_init=True)
+    encoder = build_encoder("efficientnet_lite0", options)
+    frames = np.zeros((1, 32, 32, 3), np.uint8)
+    for _ in range(2):
+        assert np.isfinite(encoder.encode(frames)).all()
+    assert capsys.readouterr().err.count("the efficientnet_lite0 encoder") == 1

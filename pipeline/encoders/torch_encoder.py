@@ -15,6 +15,7 @@ from torch import nn
 
 from pipeline.encoders.base import Kind
 from pipeline.encoders.preprocess import Preprocess
+from pipeline.precision import use_bf16
 
 
 def freeze(module: nn.Module) -> nn.Module:
@@ -47,6 +48,7 @@ class TorchEncoder:
         self.weights_sha256 = weights_sha256
         self.dtype = dtype
         self.device = torch.device("cpu")
+        self._bf16_checked: torch.device | None = None
         self.preprocessing: dict[str, Any] = {**preprocess.describe(), "dtype": dtype}
 
     def to(self, device: str | torch.device) -> TorchEncoder:
@@ -61,6 +63,9 @@ class TorchEncoder:
 
     def _autocast(self) -> contextlib.AbstractContextManager:
         if self.dtype == "bfloat16":
+            if self._bf16_checked != self.device:  # warns once per device without native bf16
+                use_bf16(True, str(self.device), f"the {self.name} encoder")
+                self._bf16_checked = self.device
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
