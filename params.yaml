@@ -70,7 +70,7 @@ pretrain:
     crop_min_scale: 0.5
     log_every: 50
     score_every: 400
-    bf16: auto                # bfloat16 only on CPUs with it (AVX-512 BF16, AMX); float32 elsewhere
+    bf16: false               # float32 on every CPU (auto: bf16 where native, faster, CPU-dependent)
 
   # The DINOSAUR-style model is left out of the default run for time (its pretraining, 3 policies
   # and their rollouts add about 20 min on 2 cores): uncomment it and add `dinosaur` to
@@ -90,6 +90,7 @@ pretrain:
   #   crop_min_scale: 0.5
   #   log_every: 50
   #   score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
+  #   bf16: false               # docs/slots.md scored it in bf16 on an AVX-512 BF16 CPU
 
 train:
   policy: baku      # act: LeRobot's ACT over the same tokens, with the keys under act:

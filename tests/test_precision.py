@@ -84,10 +84,10 @@ def test_pretrain_records_the_precision_that_ran(tiny_store, tmp_path, monkeypat
     assert saved["pretrain"]["bf16"] is False  # the checkpoint says what ran, not what was asked
 
 
-def test_the_default_profile_leaves_the_choice_to_the_hardware():
+def test_the_default_profile_pins_float32_so_its_numbers_do_not_depend_on_the_cpu():
     params = yaml.safe_load(open("params.yaml"))
     for name, section in params["pretrain"].items():
-        assert from_mapping(PretrainConfig, section).bf16 == "auto", name
+        assert from_mapping(PretrainConfig, section).bf16 is False, name
 
 
 def test_a_bf16_encoder_without_native_support_warns_once(monkeypatch, capsys):
