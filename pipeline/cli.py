@@ -297,7 +297,8 @@ def report(
     ] = Path("data/eval"),
     out: Annotated[Path, typer.Option(help="Report folder.")] = Path("data/report"),
     slot_galleries: Annotated[
-        Path, typer.Option(help="Folder searched for slot mask galleries (*/masks.png).")
+        Path, typer.Option(help="Folder of the slot models: their mask galleries (*/masks.png) "
+                           "and held-out scores (*/segmentation.json).")
     ] = Path("data/models/slots"),
     metrics: MetricsOption = None,
 ) -> None:
@@ -308,6 +309,7 @@ def report(
     from pipeline.envs.base import RenderSettings
     from pipeline.report.build import build_report
     from pipeline.report.gallery import condition_gallery
+    from pipeline.report.slot_models import load_slot_scores
 
     cfg = load_params(params)
     out.mkdir(parents=True, exist_ok=True)
@@ -322,7 +324,8 @@ def report(
     images = [*galleries, *sorted(slot_galleries.glob("*/masks.png"))]
     suites = [*cfg.sweep.suites, *cfg.report.scored]
     title = "manirep: " + ", ".join(suites)
-    result = build_report({s: evals / s for s in suites}, out, images, title, cfg.report)
+    scores = load_slot_scores(slot_galleries)
+    result = build_report({s: evals / s for s in suites}, out, images, title, cfg.report, scores)
     typer.echo(f"report -> {out / 'report.html'}")
     write_metrics(metrics, result)
 

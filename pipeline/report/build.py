@@ -1,6 +1,7 @@
 """The report: Markdown and a self-contained HTML page (images inlined, renders offline).
 
-Sections: in-distribution success per environment (one column per suite), then for each suite:
+Sections: in-distribution success per environment (one column per suite), the slot models'
+held-out segmentation beside their policies' success, then for each suite:
 generalization (Distractors / Textures / Lighting / Overall / ID), the difference of each encoder
 against a reference on paired episodes, success per task in distribution; then bar charts
 (whiskers: bootstrap intervals over episodes and seeds), the condition galleries, the slot mask
@@ -32,6 +33,7 @@ from pipeline.report.paired import (
     success_intervals,
 )
 from pipeline.report.plots import bar_chart, difference_chart
+from pipeline.report.slot_models import slot_model_table
 from pipeline.report.tables import (
     COLUMNS,
     SUITE_TITLES,
@@ -178,6 +180,24 @@ def _suite_section(
     return md, body, charts, metrics
 
 
+def _slot_models_section(
+    scores: dict[str, dict[str, Any]], general: dict[str, dict[str, Any]]
+) -> tuple[list[str], list[str]]:
+    """Markdown lines and HTML parts of the slot models' table (nothing without slot models)."""
+    if not scores:
+        return [], []
+    title = "Slot models: held-out segmentation and their policies' success"
+    note = ("FG-ARI and mBO of each model's masks on held-out demonstration frames, beside k-means "
+            "and oracle (ground-truth) slots on the same frames at the same number of slots; bold: "
+            "above k-means. Success: the policies trained on the model's slots, mean ± std over "
+            "seeds.")  # fmt: skip
+    table = slot_model_table(scores, general)
+    md = ["", f"## {title}", "", note, "", table]
+    body = [f"<h2>{html.escape(title)}</h2>", f"<p>{html.escape(note)}</p>",
+            _md_to_html_table(table)]  # fmt: skip
+    return md, body
+
+
 def _copy_images(images: list[Path], out: Path) -> list[Path]:
     """Copies of the existing `images` in `out`; same-named ones get their folder's name first."""
     kept = []
@@ -195,10 +215,12 @@ def build_report(
     images: list[Path],
     title: str,
     settings: ReportConfig | None = None,
+    slot_scores: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Write `<out>/report.md`, `<out>/report.html`, charts and copies of `images`; returns
     metrics per suite. `evals` maps each suite to its `<encoder>/<seed>/summary.json` folder;
-    `settings` (default `ReportConfig()`) names the reference and the intervals' level."""
+    `settings` (default `ReportConfig()`) names the reference and the intervals' level;
+    `slot_scores` (model -> its `segmentation.json`) adds the slot models' table."""
     settings = settings or ReportConfig()
     summaries = {suite: load_summaries(root) for suite, root in evals.items()}
     empty = [str(root) for suite, root in evals.items() if not summaries[suite]]
@@ -207,9 +229,8 @@ def build_report(
             f"no evaluation summaries under {empty or '(no suite)'}; run the evaluate stages"
         )
     out.mkdir(parents=True, exist_ok=True)
-    environments = environment_table(
-        {suite: generalization_table(found) for suite, found in summaries.items()}
-    )
+    general = {suite: generalization_table(found) for suite, found in summaries.items()}
+    environments = environment_table(general)
     env_columns = list(dict.fromkeys(c for row in environments.values() for c in row))
     md_parts, html_parts, charts, metrics = [], [], [], {}
     for suite, root in evals.items():
@@ -227,8 +248,9 @@ def build_report(
     header = (f"{date.today().isoformat()}, {_machine()}; {seeds} seed(s) per encoder, "
               f"up to {id_episodes} in-distribution episodes per seed and suite")  # fmt: skip
     env_title = "Success per environment, in distribution (mean ± std over seeds)"
+    slots_md, slots_html = _slot_models_section(slot_scores or {}, general)
     md = [f"# {title}", "", header, "", f"## {env_title}", "",
-          markdown(environments, env_columns), *md_parts]  # fmt: skip
+          markdown(environments, env_columns), *slots_md, *md_parts]  # fmt: skip
     md += [f"![{p.stem}]({p.name})" for p in charts + kept]
     md += ["", "## Rollout videos", ""] + [
         f"- [{'/'.join(v.parts[-5:-2])}/{v.name}]({v})" for v in videos
@@ -236,7 +258,7 @@ def build_report(
     (out / "report.md").write_text("\n".join(md) + "\n")
     env_table = _md_to_html_table(markdown(environments, env_columns))
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(header)}</p>",
-            f"<h2>{html.escape(env_title)}</h2>", env_table, *html_parts]  # fmt: skip
+            f"<h2>{html.escape(env_title)}</h2>", env_table, *slots_html, *html_parts]  # fmt: skip
     body += [f"<h3>{html.escape(p.stem)}</h3>{_inline_png(p)}" for p in charts + kept]
     body += (
         ["<h2>Rollout videos</h2><ul>"]

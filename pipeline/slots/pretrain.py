@@ -5,13 +5,14 @@ cache (`feature_cache`, `cache_limit_gb`), straight from the sources (`StreamedF
 
 Outputs in the checkpoint folder: `model.safetensors` + `config.json` (see `checkpoint.py`),
 `loss.csv` / `loss.json` (the curve, for `dvc plots`), with `score_every` also `scores.csv` /
-`scores.json` (held-out FG-ARI and mBO over training), `masks.png` (gallery), and the returned
-metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and grouping masks,
-next to a random-mask baseline, per-frame k-means slots and oracle (ground-truth) slots; each also
-scored with the table as background (`*_no_table`). VIDEOSAUR's masks are scored as its slot
-encoder makes them: streamed over each held-out episode from its first frame. Training keeps a
-resume checkpoint beside `out` (`.<name>.resume/`, see resume.py) and removes it when the run is
-complete.
+`scores.json` (held-out FG-ARI and mBO over training), `masks.png` (gallery), `segmentation.json`
+(the final held-out scores below, with the run's seed, slots and precision; the report reads it),
+and the returned metrics: FG-ARI and mBO on held-out frames of the learned model's decoder and
+grouping masks, next to a random-mask baseline, per-frame k-means slots and oracle
+(ground-truth) slots; each also scored with the table as background (`*_no_table`). VIDEOSAUR's
+masks are scored as its slot encoder makes them: streamed over each held-out episode from its
+first frame. Training keeps a resume checkpoint beside `out` (`.<name>.resume/`, see resume.py)
+and removes it when the run is complete.
 Shape legend: F eval frames, L clip length, N patches, D dim, K slots, S input size.
 """
 
@@ -31,6 +32,7 @@ import torch
 from pipeline.errors import InputError
 from pipeline.precision import precision_record, use_bf16
 from pipeline.scale.distributed import Dist
+from pipeline.slots import SEGMENTATION_FILE
 from pipeline.slots.augment import CropViews
 from pipeline.slots.checkpoint import build_model, save_checkpoint
 from pipeline.slots.config import PretrainConfig
@@ -205,6 +207,15 @@ def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
 SCORE_KEYS = ("fg_ari", "mbo")
 
 
+def write_segmentation(
+    path: Path, cfg: PretrainConfig, precision: dict[str, Any], scores: dict[str, Any]
+) -> None:
+    """The final held-out scores of a trained model, with what identifies its run."""
+    run = {"model": cfg.model, "seed": cfg.seed, "n_slots": cfg.n_slots, "steps": cfg.steps,
+           "threads": cfg.threads, **precision}  # fmt: skip
+    path.write_text(json.dumps({**run, **scores}, indent=1) + "\n")
+
+
 def write_curve(curve: list[dict[str, float]], out: Path) -> None:
     """`loss.csv` / `loss.json` (training rows) and, when scored, `scores.csv` / `scores.json`
     (step, held-out FG-ARI and mBO) for `dvc plots`."""
@@ -355,6 +366,7 @@ def pretrain(
     save_checkpoint(model, cfg, backbone.describe(), out)
     write_curve(curve, out)
     scores = evaluate(model, cfg, cache, backbone, sources, picks, out / "masks.png")
+    write_segmentation(out / SEGMENTATION_FILE, cfg, precision, scores)
     checkpoint.remove()
     dist.barrier()
     last = curve[-1]

@@ -74,6 +74,54 @@ def test_report_files(tmp_path):
     assert "| global |" in md and "| encoder | MetaWorld |" in md
 
 
+def _segmentation(model, learned, kmeans):
+    return {"model": model, "seed": 1, "n_slots": 8, "precision": "float32",
+            "learned": {"fg_ari": learned[0], "mbo": learned[1]},
+            "kmeans": {"fg_ari": kmeans[0], "mbo": kmeans[1]},
+            "oracle": {"fg_ari": 0.9, "mbo": 0.8}}  # fmt: skip
+
+
+def test_slot_models_table_beside_their_policies(tmp_path):
+    from pipeline.report.slot_models import load_slot_scores
+
+    root = tmp_path / "eval"
+    for encoder, seed, v in [("global", 0, 1.0), ("videosaur", 0, 0.5), ("videosaur", 1, 0.7)]:
+        folder = root / encoder / str(seed)
+        folder.mkdir(parents=True)
+        (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
+    models = tmp_path / "slots"
+    for name, record in [
+        ("videosaur", _segmentation("videosaur", (0.357, 0.25), (0.229, 0.282))),
+        ("dinosaur", _segmentation("dinosaur", (0.1, 0.3), (0.2, 0.2))),
+        ("unscored", {"note": "no held-out frames with segmentation"}),
+    ]:
+        (models / name).mkdir(parents=True)
+        (models / name / "segmentation.json").write_text(json.dumps(record))
+    scores = load_slot_scores(models)
+    assert sorted(scores) == ["dinosaur", "videosaur"]  # a run that scored nothing has no row
+    build_report({"metaworld": root}, tmp_path / "report", [], "test", slot_scores=scores)
+    md = (tmp_path / "report" / "report.md").read_text()
+    section = md.split("## Slot models")[1].split("\n## ")[0]
+    rows = {line.split(" | ")[0].strip("| "): line for line in section.splitlines()
+            if line.startswith(("| videosaur", "| dinosaur"))}  # fmt: skip
+    assert "| slot model | run | FG-ARI | mBO |" in md and "MetaWorld Overall" in md
+    # bold where the model beats k-means; its policies' success beside it; none where not run
+    assert "| **0.357** | 0.250 | 0.229 / 0.282 |" in rows["videosaur"]
+    assert rows["videosaur"].endswith("| 0.60 ± 0.10 | 0.60 ± 0.10 |")
+    assert "| 0.100 | **0.300** |" in rows["dinosaur"] and rows["dinosaur"].endswith("| – | – |")
+    assert "seed 1, 8 slots, float32" in rows["videosaur"]
+    html = (tmp_path / "report" / "report.html").read_text()
+    assert "Slot models: held-out segmentation" in html and "<b>0.357</b>" in html
+
+
+def test_no_slot_models_no_table(tmp_path):
+    root = tmp_path / "eval" / "global" / "0"
+    root.mkdir(parents=True)
+    (root / "summary.json").write_text(json.dumps(summary("global", 0, 1, 1, 1, 1, 1)))
+    build_report({"metaworld": tmp_path / "eval"}, tmp_path / "report", [], "test")
+    assert "Slot models" not in (tmp_path / "report" / "report.md").read_text()
+
+
 def test_no_evaluations_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="run the evaluate stages"):
         build_report({"metaworld": tmp_path}, tmp_path / "r", [], "x")

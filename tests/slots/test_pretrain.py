@@ -55,6 +55,10 @@ def test_pretrain_writes_every_output(tiny_store, tmp_path, model):
     for method in ("learned", "random", "kmeans", "oracle"):
         assert {"fg_ari", "mbo"} <= set(scores[method])
     assert scores["oracle"]["mbo"] > scores["random"]["mbo"]
+    kept = json.loads((out / "segmentation.json").read_text())  # beside the model, for the report
+    assert kept["kmeans"] == scores["kmeans"] and kept["learned"] == scores["learned"]
+    assert (kept["model"], kept["seed"], kept["n_slots"], kept["precision"]) == (
+        model, 0, 4, scores["precision"])
     curve = json.loads((out / "loss.json").read_text())
     assert [row["step"] for row in curve] == [2, 4]
 
