@@ -25,6 +25,14 @@ def summary(encoder, seed, ids, easy, hard, tex, light):
         "textures": entry(tex), "lighting": entry(light)}}  # fmt: skip
 
 
+def write_summaries(root, runs):
+    """One `<encoder>/<seed>/summary.json` per (encoder, seed, success in every condition)."""
+    for encoder, seed, v in runs:
+        folder = root / encoder / str(seed)
+        folder.mkdir(parents=True)
+        (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
+
+
 def test_columns_follow_the_paper():
     scores = seed_scores(summary("x", 0, 1.0, 0.8, 0.4, 0.5, 0.9))
     assert scores["Distractors"] == pytest.approx(0.6)
@@ -54,10 +62,7 @@ def test_environment_table_averages_suites():
 
 def test_report_files(tmp_path):
     root = tmp_path / "eval"
-    for encoder, seed, v in [("global", 0, 1.0), ("global", 1, 0.9), ("blind", 0, 0.4)]:
-        folder = root / encoder / str(seed)
-        folder.mkdir(parents=True)
-        (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
+    write_summaries(root, [("global", 0, 1.0), ("global", 1, 0.9), ("blind", 0, 0.4)])
     galleries = []
     for model in ("dinosaur", "videosaur"):
         (tmp_path / "slots" / model).mkdir(parents=True)
@@ -85,10 +90,7 @@ def test_slot_models_table_beside_their_policies(tmp_path):
     from pipeline.report.slot_models import load_slot_scores
 
     root = tmp_path / "eval"
-    for encoder, seed, v in [("global", 0, 1.0), ("videosaur", 0, 0.5), ("videosaur", 1, 0.7)]:
-        folder = root / encoder / str(seed)
-        folder.mkdir(parents=True)
-        (folder / "summary.json").write_text(json.dumps(summary(encoder, seed, v, v, v, v, v)))
+    write_summaries(root, [("global", 0, 1.0), ("videosaur", 0, 0.5), ("videosaur", 1, 0.7)])
     models = tmp_path / "slots"
     for name, record in [
         ("videosaur", _segmentation("videosaur", (0.357, 0.25), (0.229, 0.282))),
@@ -115,9 +117,7 @@ def test_slot_models_table_beside_their_policies(tmp_path):
 
 
 def test_no_slot_models_no_table(tmp_path):
-    root = tmp_path / "eval" / "global" / "0"
-    root.mkdir(parents=True)
-    (root / "summary.json").write_text(json.dumps(summary("global", 0, 1, 1, 1, 1, 1)))
+    write_summaries(tmp_path / "eval", [("global", 0, 1.0)])
     build_report({"metaworld": tmp_path / "eval"}, tmp_path / "report", [], "test")
     assert "Slot models" not in (tmp_path / "report" / "report.md").read_text()
 
@@ -132,10 +132,7 @@ def test_one_report_covers_every_suite(tmp_path):
     roots = {}
     for suite, by_encoder in values.items():
         roots[suite] = tmp_path / "eval" / suite
-        for encoder, v in by_encoder.items():
-            folder = roots[suite] / encoder / "0"
-            folder.mkdir(parents=True)
-            (folder / "summary.json").write_text(json.dumps(summary(encoder, 0, v, v, v, v, v)))
+        write_summaries(roots[suite], [(e, 0, v) for e, v in by_encoder.items()])
     metrics = build_report(roots, tmp_path / "report", [], "two suites")
     assert metrics["libero"]["global"]["ID"] == pytest.approx(0.6)
     assert metrics["metaworld"]["blind"]["Overall"] == pytest.approx(0.5)
