@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from pipeline.errors import InputError
 from pipeline.report.tables import SUITE_TITLES, markdown_grid
 from pipeline.slots import SEGMENTATION_FILE
 
@@ -24,8 +25,12 @@ def load_slot_scores(folder: Path) -> dict[str, dict[str, Any]]:
     held-out frames (a run on video without segmentation scores nothing)."""
     found = {}
     for path in sorted(folder.glob(f"*/{SEGMENTATION_FILE}")):
-        record = json.loads(path.read_text())
-        if isinstance(record.get("learned"), dict):
+        try:
+            record = json.loads(path.read_text())
+        except json.JSONDecodeError as error:
+            raise InputError(f"{path} is not a JSON object of scores ({error}); rerun its "
+                             "pretrain stage") from error  # fmt: skip
+        if isinstance(record, dict) and isinstance(record.get("learned"), dict):
             found[path.parent.name] = record
     return found
 

@@ -116,6 +116,16 @@ def test_slot_models_table_beside_their_policies(tmp_path):
     assert "Slot models: held-out segmentation" in html and "<b>0.357</b>" in html
 
 
+def test_a_damaged_segmentation_file_is_named(tmp_path):
+    from pipeline.errors import InputError
+    from pipeline.report.slot_models import load_slot_scores
+
+    (tmp_path / "videosaur").mkdir()
+    (tmp_path / "videosaur" / "segmentation.json").write_text('{"learned": {"fg_ari": 0.3')
+    with pytest.raises(InputError, match="videosaur/segmentation.json is not a JSON object"):
+        load_slot_scores(tmp_path)
+
+
 def test_no_slot_models_no_table(tmp_path):
     write_summaries(tmp_path / "eval", [("global", 0, 1.0)])
     build_report({"metaworld": tmp_path / "eval"}, tmp_path / "report", [], "test")
