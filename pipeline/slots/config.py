@@ -251,6 +251,13 @@ class PretrainConfig(SlotArch):
     """Keep an exponential moving average of the weights with this decay per step (0.999: about
     the last 1,000 steps); the average is what is scored and saved at the end of each phase.
     0 disables (paper: none)."""
+    query_noise: float = 0.0
+    """Gaussian noise added to the learned slot queries (`init: learned`) at each training step,
+    its std in units of their initial scale (slot_dim ** -0.5), falling linearly to 0 over
+    `query_noise_steps` (with an image phase: the image phase's first steps). 0 disables. On
+    float32 CPUs the learned queries stalled with uniform masks without it (docs/slots.md)."""
+    query_noise_steps: int = 2000
+    """Steps over which `query_noise` falls to 0."""
     seed: int = 0
     """Seed of initialisation, splits and batches."""
     threads: int = 1
@@ -335,6 +342,12 @@ class PretrainConfig(SlotArch):
             raise InputError("weight_decay, grad_clip and warmup_steps must be >= 0")
         if not 0.0 <= self.ema_decay < 1.0:
             raise InputError(f"ema_decay must be in [0, 1) (0: off), got {self.ema_decay}")
+        if self.query_noise < 0 or self.query_noise_steps < 1:
+            raise InputError(f"query_noise must be >= 0 (0: off) and query_noise_steps >= 1, got "
+                             f"{self.query_noise} and {self.query_noise_steps}")  # fmt: skip
+        if self.query_noise > 0 and self.init != "learned":
+            raise InputError(f"query_noise perturbs learned queries; init {self.init!r} draws "
+                             "its slots at random already (use init: learned)")  # fmt: skip
         if self.warmup_steps >= self.steps:
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"

@@ -60,15 +60,35 @@ class RandomInit(nn.Module):
 
 
 class LearnedInit(nn.Module):
-    """One learned query per slot (BO-QSA): (B,) -> (B, K, S), the same for every sample."""
+    """One learned query per slot (BO-QSA): (B,) -> (B, K, S), the same for every sample.
+
+    While training with `noise` > 0, each sample's queries get Gaussian noise of std
+    `noise * S ** -0.5` (their initial scale); `set_query_noise` sets it step by step."""
 
     def __init__(self, n_slots: int, dim: int) -> None:
         super().__init__()
         self.n_slots, self.dim = n_slots, dim
         self.slots = nn.Parameter(torch.randn(1, n_slots, dim) * dim**-0.5)
+        self.noise = 0.0
 
     def forward(self, batch_size: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        return self.slots.expand(batch_size, -1, -1)
+        slots = self.slots.expand(batch_size, -1, -1)
+        if not (self.training and self.noise > 0):
+            return slots
+        draw = torch.randn(slots.shape, generator=generator).to(slots)
+        return slots + self.noise * self.dim**-0.5 * draw
+
+
+def query_noise_at(step: int, noise: float, steps: int) -> float:
+    """The noise scale at 0-based `step`: `noise` falling linearly to 0 at `steps`."""
+    return noise * max(0.0, 1.0 - step / steps)
+
+
+def set_query_noise(model: nn.Module, scale: float) -> None:
+    """Set the training noise of every `LearnedInit` in `model`."""
+    for module in model.modules():
+        if isinstance(module, LearnedInit):
+            module.noise = scale
 
 
 def build_initializer(kind: str, n_slots: int, dim: int) -> nn.Module:

@@ -24,6 +24,7 @@ from pipeline.precision import use_bf16
 from pipeline.scale.distributed import Dist, LossOf, ddp, shard_rows
 from pipeline.slots.config import PretrainConfig
 from pipeline.slots.resume import ResumeCheckpoint
+from pipeline.slots.slot_attention import query_noise_at, set_query_noise
 
 
 def lr_factor(step: int, warmup: int, total: int) -> float:
@@ -84,6 +85,7 @@ def train(
     bar = tqdm(total=cfg.steps, initial=first, desc=f"pretrain {cfg.model}", unit="step",
                disable=not (progress and dist.main))  # fmt: skip
     for step in range(first, cfg.steps):
+        set_query_noise(model, query_noise_at(step, cfg.query_noise, cfg.query_noise_steps))
         batch = shard_rows(sample(cfg.batch_size), dist)
         with torch.autocast(batch.device.type, dtype=torch.bfloat16, enabled=bf16):
             loss, logs = net(batch)
@@ -111,6 +113,7 @@ def train(
             checkpoint.save(phase, step + 1, model, opt, sched, curve, window, average)
         bar.update(1)
     bar.close()
+    set_query_noise(model, 0.0)
     take_average(model, average)  # also when a checkpoint saved at the last step was restored
     model.eval()
     seconds = time.perf_counter() - started
