@@ -5,6 +5,7 @@ the end effector through waypoints with OSC_POSE actions: a proportional step to
 waypoint, the start orientation held (or turned about the vertical to grasp across the narrow
 side). Goal families:
   Close <cabinet>_<level>_region   push the drawer in by its handle
+  Close <microwave>                push the swung-open door round its hinge until it shuts
   Turnon / Turnoff <stove>         push the knob's lever round its axis
   On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
 Only tasks listed in `EXPERT_TASKS` were measured at >= 90% success on the bundled init states
@@ -34,6 +35,7 @@ EXPERT_TASKS: tuple[str, ...] = (
     "KITCHEN_SCENE3_turn_on_the_stove",
     "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet",
     "KITCHEN_SCENE5_close_the_top_drawer_of_the_cabinet",
+    "KITCHEN_SCENE6_close_the_microwave",
     "KITCHEN_SCENE7_put_the_white_bowl_on_the_plate",
     "KITCHEN_SCENE8_turn_off_the_stove",
     "KITCHEN_SCENE9_turn_on_the_stove",
@@ -240,6 +242,65 @@ class PushDrawerClosed:
         ]
 
 
+class SwingDoorClosed:
+    """Close <fixture> with a hinged door (the microwave): push the door's outer face, three
+    quarters of the way out from the hinge, along the arc the door closes on."""
+
+    REACH = 0.75  # where on the door to push, as a fraction of its span from the hinge
+    AHEAD = 0.35  # radians ahead of the door's current angle that the hand aims at
+    HEIGHT = 0.45  # push height, as a fraction of the door's height from its bottom
+    STANDOFF = 0.07  # metres off the door's face the hand comes down at
+
+    def __init__(self, fixture: str) -> None:
+        self.fixture = fixture
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        m, d = scene.model, scene.data
+        joint = next(j for j in range(m.njnt) if m.joint(j).name.startswith(self.fixture)
+                     and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)  # fmt: skip
+        name = m.joint(joint).name
+        hinge, sign = d.xanchor[joint][:2].copy(), float(np.sign(d.xaxis[joint][2]))
+        geoms = scene.collision_geoms(np.array([m.jnt_bodyid[joint]]))
+        lo, hi = scene.box(geoms)
+        far = max(geoms, key=lambda g: np.linalg.norm(d.geom_xpos[g][:2] - hinge))
+        far_lo, far_hi = scene.box(np.array([far]))
+        corners = np.array([[x, y] for x in (far_lo[0], far_hi[0])
+                            for y in (far_lo[1], far_hi[1])])  # fmt: skip
+        span = float(np.linalg.norm(corners - hinge, axis=1).max())
+        outward = d.geom_xpos[far][:2] - hinge
+        outward /= max(float(np.linalg.norm(outward)), 1e-9)
+        q0 = scene.joint_qpos(name)
+        push_z = lo[2] + self.HEIGHT * (hi[2] - lo[2])
+
+        def on_door(ahead: float = 0.0, off: float = 0.0) -> np.ndarray:
+            """(2,) the push point at the door's angle + `ahead`, `off` metres behind its face."""
+            direction = _yaw(sign * (scene.joint_qpos(name) - q0 + ahead))[:2, :2] @ outward
+            closing = sign * np.array([-direction[1], direction[0]])  # where the door moves
+            return hinge + self.REACH * span * direction - off * closing
+
+        def start() -> np.ndarray:
+            return np.array([*on_door(off=self.STANDOFF), hi[2] + 0.05])
+
+        def low() -> np.ndarray:
+            return np.array([*on_door(off=self.STANDOFF), push_z])
+
+        def pushing() -> np.ndarray:
+            return np.array([*on_door(ahead=self.AHEAD), push_z])
+
+        def away() -> np.ndarray:
+            return np.array([*on_door(off=0.12), push_z])
+
+        def shut() -> bool:
+            return scene.joint_qpos(name) > -0.004
+
+        return [
+            Phase("start", start, CLOSED, tol=0.02),
+            Phase("low", low, CLOSED, tol=0.015),
+            Phase("push", pushing, CLOSED, tol=0.0, limit=250, finished=shut),
+            Phase("away", away, CLOSED, tol=0.0, limit=200),
+        ]
+
+
 class TurnKnob:
     """Turnon / Turnoff <stove>: grasp the knob's lever over its axis and turn the hand."""
 
@@ -372,6 +433,8 @@ def planner_for(goal: list[list[str]], task: str) -> Callable[[Scene], list[Phas
     predicate = predicate.lower()
     if predicate == "close" and args[0].endswith("_region"):
         return PushDrawerClosed(args[0])
+    if predicate == "close":
+        return SwingDoorClosed(args[0])
     if predicate in ("turnon", "turnoff"):
         return TurnKnob(args[0], on=predicate == "turnon")
     if predicate in ("on", "in"):

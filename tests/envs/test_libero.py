@@ -106,6 +106,21 @@ def test_the_expert_closes_the_drawer_by_libero_predicates(drawer_env):
     assert success
 
 
+def test_the_expert_swings_the_microwave_door_shut():
+    env = LiberoEnv("KITCHEN_SCENE6_close_the_microwave", SETTINGS)
+    try:
+        state = env.reset(3)
+        assert env.raw.parsed_problem["goal_state"] == [["close", "microwave_1"]]
+        for _ in range(120):
+            step = env.step(env.expert_action(state))
+            state = step.state
+            if step.success:
+                break
+        assert step.success
+    finally:
+        env.close()
+
+
 def test_fast_quality_renders_lighter_meshes_with_the_same_physics(drawer_env):
     full = LiberoEnv(DRAWER, RenderSettings(("agentview",), 32, 32, "default"))
     try:
