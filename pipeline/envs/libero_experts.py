@@ -151,40 +151,72 @@ class Scene:
 
 
 class WaypointExpert:
-    """Follows a plan of `Phase`s; the plan is made at the first action of each episode."""
+    """Follows a plan of `Phase`s, made at the first action of each episode. A `Sequence`
+    planner's stages are planned one after another, each when the one before has ended."""
+
+    SETTLE = 40  # steps at most in a stage's last phase before the next stage starts
 
     def __init__(self, env: Any, planner: Callable[[Scene], list[Phase]]) -> None:
         self.env = env
         self.planner = planner
+        self.stages = list(getattr(planner, "stages", [planner]))
         self.reset()
 
     def reset(self) -> None:
         self.plan: list[Phase] | None = None
-        self.index = 0
-        self.steps = 0
+        self.stage = self.index = self.steps = 0
         self.yaw = 0.0
+
+    def _plan(self, scene: Scene) -> None:
+        planner = self.stages[self.stage]
+        self.plan, self.index, self.steps = planner(scene), 0, 0
+        self.yaw = getattr(planner, "yaw", lambda s: 0.0)(scene)
+        self.tilt = getattr(planner, "tilt", lambda s: np.eye(3))(scene)
 
     def act(self, env: Any) -> np.ndarray:
         """The next 7-D action."""
         scene = Scene(env)
         if self.plan is None:
             self.start_rot = scene.eef_rot()
-            self.plan = self.planner(scene)
-            self.yaw = getattr(self.planner, "yaw", lambda s: 0.0)(scene)
-            self.tilt = getattr(self.planner, "tilt", lambda s: np.eye(3))(scene)
-        phase = self.plan[min(self.index, len(self.plan) - 1)]
+            self._plan(scene)
+        phase = self.plan[self.index]
         error = phase.target() - scene.eef()
         self.steps += 1
         done = np.linalg.norm(error) < phase.tol and self.steps > phase.hold
         done = done or (phase.finished is not None and phase.finished())
-        if (done or self.steps >= phase.limit) and self.index < len(self.plan) - 1:
+        last = self.index == len(self.plan) - 1
+        if (done or self.steps >= phase.limit) and not last:
             self.index, self.steps = self.index + 1, 0
+        elif last and (done or self.steps >= self.SETTLE) and self.stage < len(self.stages) - 1:
+            self.stage += 1
+            self._plan(scene)
         target_rot = self.tilt @ _yaw(self.yaw + phase.turn) @ self.start_rot
         rot_error = _axis_angle(target_rot @ scene.eef_rot().T)
         action = np.concatenate(
             [np.clip(POS_GAIN * error, -1, 1), np.clip(ROT_GAIN * rot_error, -1, 1), [phase.grip]]
         )
         return action.astype(np.float32)
+
+
+class Upright:
+    """Between two stages: rise 5 cm, open the hand and turn it back to its start orientation."""
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        above = scene.eef() + np.array([0.0, 0.0, 0.05])
+        return [Phase("upright", lambda: above, OPEN, tol=1.0, hold=25)]
+
+
+class Sequence:
+    """A goal of several predicates: each one's planner in the BDDL's order, the hand turned
+    upright between them."""
+
+    def __init__(self, planners: list[Callable[[Scene], list[Phase]]]) -> None:
+        self.stages: list[Callable[[Scene], list[Phase]]] = []
+        for planner in planners:
+            self.stages += [Upright(), planner] if self.stages else [planner]
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        return self.stages[0](scene)
 
 
 # --- goal families -------------------------------------------------------------------------
@@ -426,9 +458,9 @@ class PickAndPlace:
 
 
 def planner_for(goal: list[list[str]], task: str) -> Callable[[Scene], list[Phase]]:
-    """The plan maker for a single-predicate BDDL goal; other goals have no expert."""
-    if len(goal) != 1:
-        raise InputError(f"{task}: no scripted expert for a goal of {len(goal)} predicates")
+    """The plan maker for a BDDL goal: one predicate's, or a `Sequence` of each one's."""
+    if len(goal) > 1:
+        return Sequence([planner_for([predicate], task) for predicate in goal])
     predicate, *args = goal[0]
     predicate = predicate.lower()
     if predicate == "close" and args[0].endswith("_region"):

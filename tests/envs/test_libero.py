@@ -10,7 +10,13 @@ from pipeline.envs import SUITES
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import make_env
 from pipeline.envs.libero import STATE_DIM, LiberoEnv, check_cameras, check_tasks
-from pipeline.envs.libero_experts import EXPERT_TASKS
+from pipeline.envs.libero_experts import (
+    EXPERT_TASKS,
+    PickAndPlace,
+    PushDrawerClosed,
+    Upright,
+    planner_for,
+)
 from pipeline.envs.libero_tasks import alias, canonical_task, init_states, libero_tasks, scene_of
 from pipeline.errors import InputError
 
@@ -106,19 +112,38 @@ def test_the_expert_closes_the_drawer_by_libero_predicates(drawer_env):
     assert success
 
 
-def test_the_expert_swings_the_microwave_door_shut():
-    env = LiberoEnv("KITCHEN_SCENE6_close_the_microwave", SETTINGS)
+def expert_succeeds(task: str, seed: int, steps: int) -> bool:
+    """Whether the task's expert meets LIBERO's goal within `steps` from start state `seed`."""
+    env = LiberoEnv(task, SETTINGS)
     try:
-        state = env.reset(3)
-        assert env.raw.parsed_problem["goal_state"] == [["close", "microwave_1"]]
-        for _ in range(120):
+        state = env.reset(seed)
+        for _ in range(steps):
             step = env.step(env.expert_action(state))
             state = step.state
             if step.success:
-                break
-        assert step.success
+                return True
+        return False
     finally:
         env.close()
+
+
+def test_the_expert_swings_the_microwave_door_shut():
+    assert expert_succeeds("KITCHEN_SCENE6_close_the_microwave", 3, 120)
+
+
+def test_a_two_predicate_goal_is_planned_stage_by_stage():
+    goal = [
+        ["in", "butter_1", "wooden_cabinet_1_top_region"],
+        ["close", "wooden_cabinet_1_top_region"],
+    ]
+    sequence = planner_for(goal, "k10")
+    assert [type(stage) for stage in sequence.stages] == [PickAndPlace, Upright, PushDrawerClosed]
+    with pytest.raises(InputError, match="no scripted expert for the goal"):
+        planner_for([*goal, ["open", "wooden_cabinet_1_bottom_region"]], "k10")
+    task = (
+        "KITCHEN_SCENE10_put_the_butter_at_the_front_in_the_top_drawer_of_the_cabinet_and_close_it"
+    )
+    assert expert_succeeds(task, 1, 350)
 
 
 def test_fast_quality_renders_lighter_meshes_with_the_same_physics(drawer_env):
