@@ -8,6 +8,7 @@ side). Goal families:
   Close <microwave>                push the swung-open door round its hinge until it shuts
   Turnon / Turnoff <stove>         push the knob's lever round its axis
   On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
+  several predicates               each one's plan in the BDDL's order (`Sequence`)
 Only tasks listed in `EXPERT_TASKS` were measured at >= 90% success on the bundled init states
 (`tests/bench/bench_libero_experts.py`); the render stage refuses the others.
 Shape legend: 3 = world xyz; A = 7 (dx dy dz, axis-angle, gripper).
@@ -39,12 +40,17 @@ EXPERT_TASKS: tuple[str, ...] = (
     "KITCHEN_SCENE7_put_the_white_bowl_on_the_plate",
     "KITCHEN_SCENE8_turn_off_the_stove",
     "KITCHEN_SCENE9_turn_on_the_stove",
+    "KITCHEN_SCENE9_turn_on_the_stove_and_put_the_frying_pan_on_it",
     "KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet",
+    "KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet_and_put_the_black_bowl_on_top_of_it",
+    "KITCHEN_SCENE10_put_the_butter_at_the_back_in_the_top_drawer_of_the_cabinet_and_close_it",
+    "KITCHEN_SCENE10_put_the_butter_at_the_front_in_the_top_drawer_of_the_cabinet_and_close_it",
     "LIVING_ROOM_SCENE1_pick_up_the_alphabet_soup_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE1_pick_up_the_ketchup_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE2_pick_up_the_butter_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE2_pick_up_the_milk_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE2_pick_up_the_orange_juice_and_put_it_in_the_basket",
+    "LIVING_ROOM_SCENE4_stack_the_left_bowl_on_the_right_bowl_and_place_them_in_the_tray",
 )
 
 
