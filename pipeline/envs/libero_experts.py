@@ -51,6 +51,7 @@ EXPERT_TASKS: tuple[str, ...] = (
     "LIVING_ROOM_SCENE2_pick_up_the_milk_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE2_pick_up_the_orange_juice_and_put_it_in_the_basket",
     "LIVING_ROOM_SCENE4_stack_the_left_bowl_on_the_right_bowl_and_place_them_in_the_tray",
+    "LIVING_ROOM_SCENE4_stack_the_right_bowl_on_the_left_bowl_and_place_them_in_the_tray",
 )
 
 
