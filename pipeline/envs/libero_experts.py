@@ -165,7 +165,6 @@ class WaypointExpert:
 
     def __init__(self, env: Any, planner: Callable[[Scene], list[Phase]]) -> None:
         self.env = env
-        self.planner = planner
         self.stages = list(getattr(planner, "stages", [planner]))
         self.reset()
 

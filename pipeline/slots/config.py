@@ -254,8 +254,8 @@ class PretrainConfig(SlotArch):
     query_noise: float = 0.0
     """Gaussian noise added to the learned slot queries (`init: learned`) at each training step,
     its std in units of their initial scale (slot_dim ** -0.5), falling linearly to 0 over
-    `query_noise_steps` (with an image phase: the image phase's first steps). 0 disables. On
-    float32 CPUs the learned queries stalled with uniform masks without it (docs/slots.md)."""
+    `query_noise_steps` (with an image phase: the image phase's first steps). 0 disables. In
+    float32 it bound one DINOSAUR-style run of four, and no more than without it (docs/slots.md)."""
     query_noise_steps: int = 2000
     """Steps over which `query_noise` falls to 0."""
     seed: int = 0

@@ -258,7 +258,11 @@ def train_image_then_clips(
         clip_lr=0.0,
     )
     video = dataclasses.replace(
-        cfg, steps=cfg.steps - cfg.image_steps, lr=cfg.clip_lr or cfg.lr, image_steps=0, clip_lr=0.0,
+        cfg,
+        steps=cfg.steps - cfg.image_steps,
+        lr=cfg.clip_lr or cfg.lr,
+        image_steps=0,
+        clip_lr=0.0,
         query_noise=0.0,  # the noise falls to 0 within the image phase's first steps
     )
     first, image_rate = train(model, frames.sample, image, progress, score, checkpoint, 0, dist)

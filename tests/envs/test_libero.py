@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pipeline.demos.render import expert_succeeds as first_success
 from pipeline.envs import SUITES
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.conditions import make_env
@@ -116,13 +117,7 @@ def expert_succeeds(task: str, seed: int, steps: int) -> bool:
     """Whether the task's expert meets LIBERO's goal within `steps` from start state `seed`."""
     env = LiberoEnv(task, SETTINGS)
     try:
-        state = env.reset(seed)
-        for _ in range(steps):
-            step = env.step(env.expert_action(state))
-            state = step.state
-            if step.success:
-                return True
-        return False
+        return first_success(env, seed, steps) is not None
     finally:
         env.close()
 
