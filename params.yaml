@@ -5,7 +5,7 @@ render:
     demos_per_task: 10
     cameras: [corner2]
     resolution: [128, 128]
-    quality: fast
+    quality: light            # decimated arm meshes: faster renders, same physics (docs/results.md)
     segmentation: true
     seed: 0
     max_attempts: 10
@@ -71,6 +71,7 @@ pretrain:
     log_every: 50
     score_every: 400
     bf16: false               # float32 on every CPU (auto: bf16 where native, faster, CPU-dependent)
+    threads: 2                # 2.1x the steps/s of 1 thread; seed 0 binds at both (docs/slots.md)
 
   # The DINOSAUR-style model is left out of the default run for time (its pretraining, 3 policies
   # and their rollouts add about 20 min on 2 cores): uncomment it and add `dinosaur` to
@@ -133,7 +134,7 @@ train:
 
 evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
-  episodes_per_task: 4
+  episodes_per_task: 3   # x 3 tasks x 3 seeds: 27 paired episodes per condition (time budget)
   horizon: 200
   envs: 12          # env slots: every task x episode of a condition at once, one encoder batch
   workers: 2
