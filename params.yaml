@@ -71,7 +71,7 @@ pretrain:
     log_every: 50
     score_every: 400
     bf16: false               # float32 on every CPU (auto: bf16 where native, faster, CPU-dependent)
-    threads: 2                # 2.1x the steps/s of 1 thread; seed 0 binds at both (docs/slots.md)
+    threads: 2                # 2.1x the steps/s of 1; whether it binds varies (docs/slots.md)
 
   # The DINOSAUR-style model is left out of the default run for time (its pretraining, 3 policies
   # and their rollouts add about 20 min on 2 cores): uncomment it and add `dinosaur` to
