@@ -15,8 +15,9 @@ import torch
 from torch import nn
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
+from pipeline.encoders.fold import fold_batch_norms
 from pipeline.encoders.preprocess import Preprocess
-from pipeline.encoders.torch_encoder import TorchEncoder
+from pipeline.encoders.torch_encoder import TorchEncoder, freeze
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
 from pipeline.errors import InputError
 
@@ -55,15 +56,18 @@ def load_lite0(model: nn.Module, path: str) -> None:
 
 
 def lite0_backbone(options: EncoderOptions) -> tuple[nn.Module, str]:
-    """timm's Lite0 with the package weights (or random ones), and the weights' sha256."""
+    """timm's Lite0 with the package weights (or random ones), frozen, its batch norms folded
+    into the convolutions, and the weights' sha256."""
     import timm
 
     model = timm.create_model("tf_efficientnet_lite0", pretrained=False)
-    if options.random_init:
-        return model, "random-init"
-    path = resolve_weights(SOURCE, options.weights)
-    load_lite0(model, str(path))
-    return model, sha256_file(path)
+    sha = "random-init"
+    if not options.random_init:
+        path = resolve_weights(SOURCE, options.weights)
+        load_lite0(model, str(path))
+        sha = sha256_file(path)
+    fold_batch_norms(freeze(model))
+    return model, sha
 
 
 def lite0_preprocess(size: int) -> Preprocess:
