@@ -1,11 +1,13 @@
 """Evaluate throughput: this tree against an older commit's on the same work, and a bare loop.
 
 Each side runs `evaluate_probe.py` in its own process, interleaved, `MANIREP_BENCH_REPEATS`
-times (default 3): the rollout loop of this tree, of the commit `MANIREP_BENCH_OLD` (default
-63f6a22, the last one whose env slots waited for the slowest episode of a wave and encoded
-finished envs), and the bare loop (same env steps, renders, encoder and policy steps, nothing
-around them). Prints median env steps/s, new/old and new/bare, and checks that every side did
-the same env steps with the same successes.
+times (default 3): the rollout loop of the commit `MANIREP_BENCH_OLD` (default 63f6a22, the last
+one whose env slots waited for the slowest episode of a wave and encoded finished envs) rendering
+`fast`, this tree's loop rendering `fast`, this tree's loop at the default profile's render
+quality (`render.metaworld.quality` in params.yaml), and the bare loop at that quality (same env
+steps, renders, encoder and policy steps, nothing around them). Prints median env steps/s,
+new/old and new/bare, and checks that every side did the same env steps with the same successes
+(the experts act on the state and the untrained policy never succeeds, whatever the renders).
 
 Run: `pytest tests/bench/bench_evaluate.py -m bench -s`.
 """
@@ -20,6 +22,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from tests.conftest import REPO
 
@@ -30,6 +33,9 @@ WORKLOADS = {  # name -> (rollouts per task, env slots, worker processes, horizo
     "default profile: 4 per task, 12 envs, 2 workers": (4, 12, 2, 200),
     "more rollouts: 10 per task, 12 envs, 2 workers": (10, 12, 2, 200),
 }
+DEFAULT_QUALITY = yaml.safe_load((REPO / "params.yaml").read_text())["render"]["metaworld"][
+    "quality"
+]
 
 
 def tree_at(commit: str, into: Path) -> Path:
@@ -55,22 +61,29 @@ def probe(
 
 @pytest.mark.bench
 def test_evaluate_against_the_old_loop_and_a_bare_loop(tmp_path):
-    trees = {"old": tree_at(OLD, tmp_path / "old"), "new": REPO, "bare": REPO}
+    old = tree_at(OLD, tmp_path / "old")
+    sides = {  # side -> (tree, probe mode, render quality)
+        "old": (old, "pipeline", "fast"),
+        "new, fast": (REPO, "pipeline", "fast"),
+        "new": (REPO, "pipeline", DEFAULT_QUALITY),
+        "bare": (REPO, "bare", DEFAULT_QUALITY),
+    }
     for name, workload in WORKLOADS.items():
-        runs: dict[str, list[dict]] = {side: [] for side in trees}
+        runs: dict[str, list[dict]] = {side: [] for side in sides}
         for _ in range(REPEATS):
-            for side, tree in trees.items():
-                mode = "bare" if side == "bare" else "pipeline"
-                runs[side].append(probe(tree, mode, workload, tmp_path))
+            for side, (tree, mode, quality) in sides.items():
+                runs[side].append(probe(tree, mode, workload, tmp_path, quality))
         work = {side: {(r["steps"], r["successes"]) for r in rs} for side, rs in runs.items()}
         assert len(set().union(*work.values())) == 1, f"the sides did different work: {work}"
         rate = {side: statistics.median(r["steps"] / r["seconds"] for r in rs)
                 for side, rs in runs.items()}  # fmt: skip
         steps, successes = next(iter(work["new"]))
         print(f"\n{name}: {steps} env steps, {successes} successes, median of {REPEATS}")
-        for side in trees:
-            print(f"  {side:5s} {rate[side]:6.1f} env steps/s")
+        print(f"  (new and bare render {DEFAULT_QUALITY!r}, old and 'new, fast' render 'fast')")
+        for side in sides:
+            print(f"  {side:9s} {rate[side]:6.1f} env steps/s")
         print(f"  new / old  {rate['new'] / rate['old']:.2f}")
+        print(f"  new, fast / old  {rate['new, fast'] / rate['old']:.2f}")
         print(f"  new / bare {rate['new'] / rate['bare']:.2f}")
         timings = runs["new"][0].get("timings", {})
         print("  new, where the time went (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))

@@ -19,7 +19,8 @@ def _norms(module: nn.Module) -> int:
 
 
 @pytest.mark.parametrize(
-    ("name", "wrapper"), [("efficientnet_lite0", "Pooled"), ("efficientnet_lite0_dense", "StrideMap")]
+    ("name", "wrapper"),
+    [("efficientnet_lite0", "Pooled"), ("efficientnet_lite0_dense", "StrideMap")],
 )
 def test_lite0_folded_matches_the_unfolded_network(name, wrapper):
     """The registered Lite0 encoders (real ImageNet weights, folded) give the tokens of timm's
