@@ -9,7 +9,8 @@ steps, renders, encoder and policy steps, nothing around them). Prints median en
 new/old and new/bare, and checks that every side did the same env steps with the same successes
 (the experts act on the state and the untrained policy never succeeds, whatever the renders).
 
-Run: `pytest tests/bench/bench_evaluate.py -m bench -s`.
+Run: `pytest tests/bench/bench_evaluate.py -m bench -s` (about 45 min with both workloads at 3
+repeats on 2 cores; the first workload's lines come after about 15).
 """
 
 from __future__ import annotations
@@ -86,7 +87,8 @@ def test_evaluate_against_the_old_loop_and_a_bare_loop(tmp_path):
         print(f"  new, fast / old  {rate['new, fast'] / rate['old']:.2f}")
         print(f"  new / bare {rate['new'] / rate['bare']:.2f}")
         timings = runs["new"][0].get("timings", {})
-        print("  new, where the time went (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))
+        went = ", ".join(f"{k} {v:.1f}" for k, v in timings.items())
+        print(f"  new, where the time went (s): {went}")
 
 
 @pytest.mark.bench
