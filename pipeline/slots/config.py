@@ -66,8 +66,10 @@ class SlotArch:
     first_iters: int = 0
     """VIDEOSAUR: iterations on the first frame, where the slots start from the initializer
     (official VIDEOSAUR: 3, then `iters` 2); 0 runs `iters` on every frame."""
-    init: Literal["learned", "random"] = "learned"
-    """learned: one query per slot (BO-QSA); random: a Gaussian draw (Locatello et al.)."""
+    init: Literal["learned", "random", "kmeans"] = "learned"
+    """learned: one query per slot (BO-QSA); random: a Gaussian draw (Locatello et al.); kmeans
+    (DINOSAUR-style only): each slot the mean of a cluster of the frame's projected patches, from
+    the k-means slots' partition (in neither paper)."""
     straight_through: bool = True
     """BO-QSA: detach before the last iteration and add init - init.detach()."""
     feature_dim: int = 128
@@ -348,6 +350,12 @@ class PretrainConfig(SlotArch):
         if self.query_noise > 0 and self.init != "learned":
             raise InputError(f"query_noise perturbs learned queries; init {self.init!r} draws "
                              "its slots at random already (use init: learned)")  # fmt: skip
+        if self.init == "kmeans" and self.model != "dinosaur":
+            raise InputError(f"init: kmeans is for model: dinosaur, got model: {self.model} "
+                             "(the streamed VIDEOSAUR encoder starts from learned queries)")  # fmt: skip
+        if self.init == "kmeans" and self.feature_dim != self.slot_dim:
+            raise InputError(f"init: kmeans makes slots from projected patches: feature_dim "
+                             f"({self.feature_dim}) must equal slot_dim ({self.slot_dim})")  # fmt: skip
         if self.warmup_steps >= self.steps:
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"

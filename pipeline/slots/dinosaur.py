@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pipeline.slots.config import Layout, SlotArch
-from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer
+from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer, kmeans_init
 
 
 class MLPDecoder(nn.Module):
@@ -120,9 +120,13 @@ class Dinosaur(SlotModel):
     ) -> dict[str, torch.Tensor]:
         """(B, N, D) raw features -> {"slots": (B, K, S), "masks": (B, K, N)}; `init` overrides the
         initializer."""
-        if init is None:
+        normed = self.normalize(features)
+        inputs = self.project(normed)  # (B, N, S)
+        if init is None and self.cfg.init == "kmeans":
+            init = kmeans_init(normed, inputs, self.n_slots)
+        elif init is None:
             init = self.initializer(len(features), generator)
-        return self.grouper(init, self.project(self.normalize(features)))
+        return self.grouper(init, inputs)
 
     def forward(
         self, features: torch.Tensor, generator: torch.Generator | None = None

@@ -47,6 +47,7 @@ from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
 from pipeline.slots.config import PAPER, PretrainConfig
 from pipeline.slots.data import build_backbone, entity_fractions, seg_to_input
 from pipeline.slots.released import load_released
+from pipeline.slots.slot_attention import kmeans  # noqa: F401  (the k-means slots' grouping)
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
@@ -146,32 +147,6 @@ def mask_geometry(masks: torch.Tensor) -> torch.Tensor:
     sy = ((weights * (ys - cy[..., None, None]) ** 2).sum((2, 3))).clamp_min(0).sqrt()
     area = mass / mass.sum(1, keepdim=True).clamp_min(1e-6)
     return torch.stack([cx, cy, sx, sy, area], dim=-1)
-
-
-def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
-    """(B, N, D) -> (B, N) cluster ids: farthest-point init from the point nearest the mean, Lloyd
-    iterations, clusters ordered by size (largest first). Deterministic; per-sample independent."""
-    b, n, _ = x.shape
-    first = (x - x.mean(1, keepdim=True)).pow(2).sum(-1).argmin(1)
-    picks = [first]
-    dist = torch.cdist(x, x[torch.arange(b), first][:, None]).squeeze(-1)
-    for _ in range(1, k):
-        picks.append(dist.argmax(1))
-        dist = torch.minimum(
-            dist, torch.cdist(x, x[torch.arange(b), picks[-1]][:, None]).squeeze(-1)
-        )
-    centers = torch.stack([x[torch.arange(b), p] for p in picks], 1)
-    for _ in range(iters):
-        assign = torch.cdist(x, centers).argmin(-1)
-        onehot = torch.nn.functional.one_hot(assign, k).float()
-        count = onehot.sum(1)[..., None]
-        centers = torch.where(
-            count > 0, torch.einsum("bnk,bnd->bkd", onehot, x) / count.clamp_min(1), centers
-        )
-    assign = torch.cdist(x, centers).argmin(-1)
-    sizes = torch.nn.functional.one_hot(assign, k).sum(1)
-    rank = torch.argsort(torch.argsort(-sizes, dim=1, stable=True), dim=1)
-    return torch.gather(rank, 1, assign)
 
 
 class KMeansSlots(SlotEncoder):

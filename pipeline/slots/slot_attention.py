@@ -2,8 +2,9 @@
 
 Softmax over slots (slots compete for each input), attention renormalised over inputs into a
 weighted mean, a GRU update and a residual MLP, repeated `iters` times. Initialisers: `RandomInit`
-(learned mean and log-std, a fresh Gaussian draw per call, as in the paper) and `LearnedInit`
-(one learned query per slot, as in BO-QSA, Jia et al. 2023). With `straight_through`, the slots are
+(learned mean and log-std, a fresh Gaussian draw per call, as in the paper), `LearnedInit`
+(one learned query per slot, as in BO-QSA, Jia et al. 2023) and `kmeans_init` (the means of a
+k-means partition of the frame; in neither DINOSAUR nor VIDEOSAUR). With `straight_through`, the slots are
 detached before the last iteration and `init - init.detach()` is added (BO-QSA's trick): the
 last iteration's gradient reaches the initial queries directly, which breaks slot symmetry early.
 Parameter names follow VIDEOSAUR's, so released checkpoints map onto these modules key by key.
@@ -13,6 +14,7 @@ Shape legend: B batch, N inputs, D input dim, K slots, S slot dim.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from pipeline.errors import InputError
@@ -91,13 +93,52 @@ def set_query_noise(model: nn.Module, scale: float) -> None:
             module.noise = scale
 
 
+def kmeans(x: torch.Tensor, k: int, iters: int = 10) -> torch.Tensor:
+    """(B, N, D) -> (B, N) cluster ids: farthest-point init from the point nearest the mean, Lloyd
+    iterations, clusters ordered by size (largest first). Deterministic; per-sample independent."""
+    b, n, _ = x.shape
+    first = (x - x.mean(1, keepdim=True)).pow(2).sum(-1).argmin(1)
+    picks = [first]
+    dist = torch.cdist(x, x[torch.arange(b), first][:, None]).squeeze(-1)
+    for _ in range(1, k):
+        picks.append(dist.argmax(1))
+        dist = torch.minimum(
+            dist, torch.cdist(x, x[torch.arange(b), picks[-1]][:, None]).squeeze(-1)
+        )
+    centers = torch.stack([x[torch.arange(b), p] for p in picks], 1)
+    for _ in range(iters):
+        assign = torch.cdist(x, centers).argmin(-1)
+        onehot = F.one_hot(assign, k).float()
+        count = onehot.sum(1)[..., None]
+        centers = torch.where(
+            count > 0, torch.einsum("bnk,bnd->bkd", onehot, x) / count.clamp_min(1), centers
+        )
+    assign = torch.cdist(x, centers).argmin(-1)
+    sizes = F.one_hot(assign, k).sum(1)
+    rank = torch.argsort(torch.argsort(-sizes, dim=1, stable=True), dim=1)
+    return torch.gather(rank, 1, assign)
+
+
+def kmeans_init(features: torch.Tensor, inputs: torch.Tensor, k: int) -> torch.Tensor:
+    """Initial slots from a k-means partition: (B, N, D) features, (B, N, S) projected inputs ->
+    (B, K, S), each slot the mean of its cluster's inputs (zero for an empty cluster). The
+    partition is cosine k-means over the features, the k-means slots' own grouping, and takes no
+    gradient; the means pass gradient to the inputs."""
+    assign = kmeans(F.normalize(features.detach(), dim=-1), k)  # (B, N)
+    onehot = F.one_hot(assign, k).to(inputs.dtype)  # (B, N, K)
+    count = onehot.sum(1)[..., None].clamp_min(1.0)  # (B, K, 1)
+    return torch.einsum("bnk,bns->bks", onehot, inputs) / count
+
+
 def build_initializer(kind: str, n_slots: int, dim: int) -> nn.Module:
-    """'random' (Gaussian, Locatello et al.) or 'learned' (per-slot queries, BO-QSA)."""
+    """'random' (Gaussian, Locatello et al.) or 'learned' (per-slot queries, BO-QSA); 'kmeans'
+    has no parameters (the model calls `kmeans_init` on each frame's features) and builds the
+    learned queries, unused, so that checkpoints keep one layout."""
     if kind == "random":
         return RandomInit(n_slots, dim)
-    if kind == "learned":
+    if kind in ("learned", "kmeans"):
         return LearnedInit(n_slots, dim)
-    raise InputError(f"unknown slot init {kind!r}; known: learned, random")
+    raise InputError(f"unknown slot init {kind!r}; known: kmeans, learned, random")
 
 
 class SlotAttention(nn.Module):

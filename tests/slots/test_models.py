@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from pipeline.errors import InputError
 from pipeline.slots.checkpoint import build_model, load_checkpoint, save_checkpoint
 from pipeline.slots.config import PAPER, PretrainConfig, SlotArch
 from pipeline.slots.dinosaur import Dinosaur
@@ -23,12 +24,12 @@ def small(model: str, **kw) -> PretrainConfig:
     decoder, flags = (rest[0] if rest else "auto"), rest[1:]
     if "bounded" in flags:
         kw = {"predictor_norm": True, "slot_mlp": False, **kw}
+    kw = {"feature_dim": 16, **kw}
     return PretrainConfig(
         model=name,
         decoder=decoder,
         n_slots=K,
         slot_dim=S,
-        feature_dim=16,
         decoder_hidden=32,
         predictor_hidden=32,
         steps=10,
@@ -339,3 +340,32 @@ def test_the_model_takes_its_config_whole(model):
     net = build_model(cfg, D, N)
     assert net.cfg is cfg and net.n_slots == cfg.n_slots and net.patch_norm is cfg.patch_norm
     assert net.initializer.dim == cfg.slot_dim
+
+
+def test_kmeans_init_starts_each_slot_at_the_mean_of_its_cluster():
+    """Two groups of patches, far apart: the initial slots are the two groups' projected means,
+    and gradient reaches the input MLP through them."""
+    from pipeline.slots.slot_attention import kmeans_init
+
+    rng = torch.Generator().manual_seed(0)
+    a, b = torch.randn(D, generator=rng), torch.randn(D, generator=rng)
+    feats = torch.stack([a] * 5 + [b] * 3)[None] + 0.01 * torch.randn(1, 8, D, generator=rng)
+    inputs = torch.randn(1, 8, S, generator=rng, requires_grad=True)
+    slots = kmeans_init(feats, inputs, 2)
+    assert slots.shape == (1, 2, S)
+    means = {tuple(inputs[0, :5].mean(0).tolist()), tuple(inputs[0, 5:].mean(0).tolist())}
+    assert {tuple(row.tolist()) for row in slots[0]} == means
+    slots.sum().backward()
+    assert inputs.grad is not None and inputs.grad.abs().sum() > 0
+
+
+def test_dinosaur_with_kmeans_init_trains_and_refuses_what_it_cannot_do(features):
+    cfg = small("dinosaur", init="kmeans", feature_dim=S)
+    model = Dinosaur(cfg, D, N)
+    loss, _ = model.loss(features)
+    loss.backward()
+    assert torch.isfinite(loss) and model.project.mlp.layers[1].weight.grad is not None
+    with pytest.raises(InputError, match="model: dinosaur"):
+        small("videosaur", init="kmeans", feature_dim=S)
+    with pytest.raises(InputError, match="feature_dim"):
+        small("dinosaur", init="kmeans")
