@@ -47,7 +47,7 @@ from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
 from pipeline.slots.config import PAPER, PretrainConfig
 from pipeline.slots.data import build_backbone, entity_fractions, seg_to_input
 from pipeline.slots.released import load_released
-from pipeline.slots.slot_attention import kmeans  # noqa: F401  (the k-means slots' grouping)
+from pipeline.slots.slot_attention import kmeans
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8

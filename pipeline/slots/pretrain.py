@@ -48,9 +48,9 @@ from pipeline.slots.data import (
     split_episodes,
     upsample_masks,
 )
-from pipeline.slots.encoders import kmeans
 from pipeline.slots.metrics import entity_scores, hard_labels, random_masks
 from pipeline.slots.resume import ResumeCheckpoint, resume_folder, run_fingerprint
+from pipeline.slots.slot_attention import kmeans
 from pipeline.slots.stream import (
     Features,
     StreamedClipSampler,

@@ -2,11 +2,11 @@
 
 Softmax over slots (slots compete for each input), attention renormalised over inputs into a
 weighted mean, a GRU update and a residual MLP, repeated `iters` times. Initialisers: `RandomInit`
-(learned mean and log-std, a fresh Gaussian draw per call, as in the paper), `LearnedInit`
-(one learned query per slot, as in BO-QSA, Jia et al. 2023) and `kmeans_init` (the means of a
-k-means partition of the frame; in neither DINOSAUR nor VIDEOSAUR). With `straight_through`, the slots are
-detached before the last iteration and `init - init.detach()` is added (BO-QSA's trick): the
-last iteration's gradient reaches the initial queries directly, which breaks slot symmetry early.
+(learned mean and log-std, a fresh Gaussian draw per call, as in the paper), `LearnedInit` (one
+learned query per slot, as in BO-QSA, Jia et al. 2023) and `kmeans_init` (the means of a k-means
+partition of the frame; in neither DINOSAUR nor VIDEOSAUR). With `straight_through`, the slots are
+detached before the last iteration and `init - init.detach()` is added (BO-QSA's trick): the last
+iteration's gradient reaches the initial queries directly, which breaks slot symmetry early.
 Parameter names follow VIDEOSAUR's, so released checkpoints map onto these modules key by key.
 Shape legend: B batch, N inputs, D input dim, K slots, S slot dim.
 """
