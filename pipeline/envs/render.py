@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.base import RenderSettings
+from pipeline.envs.shared_gl import make_current, make_renderer
 from pipeline.errors import InputError
 
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # a plain int: comparing arrays to the enum is very slow
@@ -62,13 +63,13 @@ class CameraRig:
         self._option = mujoco.MjvOption()
         for group in hidden_groups:
             self._option.geomgroup[group] = 0
-        self._color = mujoco.Renderer(model, settings.height, settings.width)
+        self._color = make_renderer(model, settings.height, settings.width)
         _scene_flags(self._color, settings)
         self._seg = None
         if settings.segmentation:
             if geom_entity is None:
                 raise InputError("segmentation needs the geom -> entity table")
-            self._seg = mujoco.Renderer(model, settings.height, settings.width)
+            self._seg = make_renderer(model, settings.height, settings.width)
             self._seg.enable_segmentation_rendering()
             # id -1 (nothing drawn) maps to background through the extra last slot
             self._geom_entity = np.append(geom_entity.astype(np.uint8), np.uint8(0))
@@ -97,7 +98,9 @@ class CameraRig:
         return maps
 
     def close(self) -> None:
-        """Free the GL contexts."""
+        """Free the renderers' GL resources, in the shared context they were made in (the
+        context itself stays for the next rig)."""
+        make_current()
         self._color.close()
         if self._seg is not None:
             self._seg.close()
