@@ -5,6 +5,7 @@ the end effector through waypoints with OSC_POSE actions: a proportional step to
 waypoint, the start orientation held (or turned about the vertical to grasp across the narrow
 side). Goal families:
   Close <cabinet>_<level>_region   push the drawer in by its handle
+  Open <cabinet>_<level>_region    press down on the handle's top and pull it out by friction
   Close <microwave>                push the swung-open door round its hinge until it shuts
   Turnon / Turnoff <stove>         push the knob's lever round its axis
   On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
@@ -32,9 +33,13 @@ CLEARANCE = 0.08  # height above an object's top to travel at
 
 # Measured at >= 90% success over the 50 demo init states (see the module docstring).
 EXPERT_TASKS: tuple[str, ...] = (
+    "KITCHEN_SCENE1_open_the_bottom_drawer_of_the_cabinet",
+    "KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet",
     "KITCHEN_SCENE1_put_the_black_bowl_on_the_plate",
+    "KITCHEN_SCENE2_open_the_top_drawer_of_the_cabinet",
     "KITCHEN_SCENE3_turn_on_the_stove",
     "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet",
+    "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet_and_open_the_top_drawer",
     "KITCHEN_SCENE5_close_the_top_drawer_of_the_cabinet",
     "KITCHEN_SCENE6_close_the_microwave",
     "KITCHEN_SCENE7_put_the_white_bowl_on_the_plate",
@@ -280,6 +285,75 @@ class PushDrawerClosed:
         ]
 
 
+class PullDrawerOpen:
+    """Open <cabinet>_<level>_region: press the closed fingertips down on the top of the drawer's
+    handle and pull it out by friction until LIBERO's predicate holds.
+
+    A grasp does not fit: the slot behind the handle (1.5 cm) is about one Panda finger wide, and
+    the panel or the next drawer's handle sits 3 to 7 cm above. So the hand comes down in front
+    of the handle, leant towards the cabinet so that it stays clear of the handle above, and
+    slides back over the handle's top before it presses.
+    """
+
+    TILT = 0.5  # radians the fingertips lean towards the cabinet
+    STANDOFF = 0.05  # metres in front of the handle where the hand comes down
+    PRESS = 0.015  # metres below the handle's top that the hand aims at: the push down
+    LEAD = 0.04  # metres ahead of the handle, along the opening, that the hand aims at
+    REACH = 0.0  # metres past the handle's middle, towards the cabinet, that the hand slides to
+    HOVER = 0.02  # metres above the handle's top the grip site slides over at (the finger
+    # meshes reach 1.3 cm below the site)
+
+    def __init__(self, region: str) -> None:
+        fixture, level = region.removesuffix("_region").rsplit("_", 1)
+        self.region, self.joint = region, f"{fixture}_{level}_level"
+
+    def _opening(self, scene: Scene) -> np.ndarray:
+        """(3,) unit vector the drawer slides out along (qpos falls along it)."""
+        opening = -scene.data.xaxis[scene.model.joint(self.joint).id].copy()
+        opening[2] = 0.0
+        return opening / max(float(np.linalg.norm(opening)), 1e-9)
+
+    def yaw(self, scene: Scene) -> float:
+        """Turn the finger axis parallel to the drawer front, along the handle."""
+        opening = self._opening(scene)
+        return _turn_to(scene.finger_axis(), np.array([-opening[1], opening[0], 0.0]))
+
+    def tilt(self, scene: Scene) -> np.ndarray:
+        return _about(np.cross(-self._opening(scene), [0.0, 0.0, 1.0]), self.TILT)
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        m = scene.model
+        opening = self._opening(scene)
+        drawer = np.array([m.jnt_bodyid[m.joint(self.joint).id]])
+        geoms = scene.collision_geoms(drawer)
+        # the handle: the drawer's collision geom reaching furthest out along the opening
+        handle = np.array([max(geoms, key=lambda g: float(scene.data.geom_xpos[g] @ opening))])
+        state = scene.raw.object_states_dict[self.region]
+
+        def top() -> np.ndarray:  # the middle of the handle's top face, as the drawer moves
+            lo, hi = scene.box(handle)
+            return np.array([*((lo + hi) / 2)[:2], hi[2]])
+
+        def lifted(height: float, out: float = 0.0) -> Callable[[], np.ndarray]:
+            return lambda: top() + out * opening + np.array([0.0, 0.0, height])
+
+        return [
+            Phase("out", lifted(0.10, self.STANDOFF), CLOSED, tol=0.02),
+            Phase("front", lifted(self.HOVER, self.STANDOFF), CLOSED, tol=0.01),
+            Phase("over", lifted(self.HOVER, -self.REACH), CLOSED, tol=0.008),
+            Phase("press", lifted(-self.PRESS), CLOSED, tol=1.0, hold=8),
+            Phase(
+                "pull",
+                lifted(-self.PRESS, self.LEAD),
+                CLOSED,
+                tol=0.0,
+                limit=250,
+                finished=state.is_open,
+            ),  # fmt: skip
+            Phase("up", lifted(0.08), CLOSED, tol=0.02, limit=200),
+        ]
+
+
 class SwingDoorClosed:
     """Close <fixture> with a hinged door (the microwave): push the door's outer face, three
     quarters of the way out from the hinge, along the arc the door closes on."""
@@ -471,6 +545,8 @@ def planner_for(goal: list[list[str]], task: str) -> Callable[[Scene], list[Phas
     predicate = predicate.lower()
     if predicate == "close" and args[0].endswith("_region"):
         return PushDrawerClosed(args[0])
+    if predicate == "open" and args[0].endswith("_region"):
+        return PullDrawerOpen(args[0])
     if predicate == "close":
         return SwingDoorClosed(args[0])
     if predicate in ("turnon", "turnoff"):

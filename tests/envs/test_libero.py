@@ -14,6 +14,7 @@ from pipeline.envs.libero import STATE_DIM, LiberoEnv, check_cameras, check_task
 from pipeline.envs.libero_experts import (
     EXPERT_TASKS,
     PickAndPlace,
+    PullDrawerOpen,
     PushDrawerClosed,
     Upright,
     planner_for,
@@ -126,6 +127,18 @@ def test_the_expert_swings_the_microwave_door_shut():
     assert expert_succeeds("KITCHEN_SCENE6_close_the_microwave", 3, 120)
 
 
+@pytest.mark.parametrize(
+    ("task", "seed", "steps"),
+    [
+        ("KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet", 1, 150),
+        ("KITCHEN_SCENE1_open_the_bottom_drawer_of_the_cabinet", 3, 250),  # a handle 7 cm above
+    ],
+)
+def test_the_expert_pulls_a_drawer_open_by_its_handle(task, seed, steps):
+    assert isinstance(planner_for([["open", "wooden_cabinet_1_top_region"]], task), PullDrawerOpen)
+    assert expert_succeeds(task, seed, steps)
+
+
 def test_a_two_predicate_goal_is_planned_stage_by_stage():
     goal = [
         ["in", "butter_1", "wooden_cabinet_1_top_region"],
@@ -134,7 +147,7 @@ def test_a_two_predicate_goal_is_planned_stage_by_stage():
     sequence = planner_for(goal, "k10")
     assert [type(stage) for stage in sequence.stages] == [PickAndPlace, Upright, PushDrawerClosed]
     with pytest.raises(InputError, match="no scripted expert for the goal"):
-        planner_for([*goal, ["open", "wooden_cabinet_1_bottom_region"]], "k10")
+        planner_for([*goal, ["open", "microwave_1"]], "k10")
     task = (
         "KITCHEN_SCENE10_put_the_butter_at_the_front_in_the_top_drawer_of_the_cabinet_and_close_it"
     )
