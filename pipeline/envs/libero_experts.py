@@ -7,6 +7,8 @@ side). Goal families:
   Close <cabinet>_<level>_region   push the drawer in by its handle
   Open <cabinet>_<level>_region    press down on the handle's top and pull it out by friction
   Close <microwave>                push the swung-open door round its hinge until it shuts
+  Open <microwave>                 crack the door open by friction on its handle's side, then
+                                   push its inner face round the hinge
   Turnon / Turnoff <stove>         push the knob's lever round its axis
   On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
   several predicates               each one's plan in the BDDL's order (`Sequence`)
@@ -42,6 +44,7 @@ EXPERT_TASKS: tuple[str, ...] = (
     "KITCHEN_SCENE4_close_the_bottom_drawer_of_the_cabinet_and_open_the_top_drawer",
     "KITCHEN_SCENE5_close_the_top_drawer_of_the_cabinet",
     "KITCHEN_SCENE6_close_the_microwave",
+    "KITCHEN_SCENE7_open_the_microwave",
     "KITCHEN_SCENE7_put_the_white_bowl_on_the_plate",
     "KITCHEN_SCENE8_turn_off_the_stove",
     "KITCHEN_SCENE9_turn_on_the_stove",
@@ -354,6 +357,42 @@ class PullDrawerOpen:
         ]
 
 
+class Door:
+    """A hinged door (the microwave's), read when a stage is planned: its hinge, its span, the
+    geom furthest from the hinge (the handle), and points on it at its current angle."""
+
+    def __init__(self, scene: Scene, fixture: str, reach: float) -> None:
+        m, d = scene.model, scene.data
+        joint = next(j for j in range(m.njnt) if m.joint(j).name.startswith(fixture)
+                     and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)  # fmt: skip
+        self.scene, self.joint, self.reach = scene, m.joint(joint).name, reach
+        self.hinge, self.sign = d.xanchor[joint][:2].copy(), float(np.sign(d.xaxis[joint][2]))
+        geoms = scene.collision_geoms(np.array([m.jnt_bodyid[joint]]))
+        self.lo, self.hi = scene.box(geoms)
+        self.far = max(geoms, key=lambda g: np.linalg.norm(d.geom_xpos[g][:2] - self.hinge))
+        far_lo, far_hi = scene.box(np.array([self.far]))
+        corners = np.array([[x, y] for x in (far_lo[0], far_hi[0])
+                            for y in (far_lo[1], far_hi[1])])  # fmt: skip
+        self.span = float(np.linalg.norm(corners - self.hinge, axis=1).max())
+        outward = d.geom_xpos[self.far][:2] - self.hinge
+        self.outward = outward / max(float(np.linalg.norm(outward)), 1e-9)
+        self.q0 = scene.joint_qpos(self.joint)
+
+    def angle(self) -> float:
+        return self.scene.joint_qpos(self.joint)
+
+    def point(self, ahead: float = 0.0, off: float = 0.0, motion: float = 1.0) -> np.ndarray:
+        """(2,) the point `reach` of the way out at the door's angle + `ahead` radians along
+        `motion` (+1 closing, -1 opening), `off` metres behind the face the door moves towards."""
+        turn = self.sign * (self.angle() - self.q0 + motion * ahead)
+        direction = _yaw(turn)[:2, :2] @ self.outward
+        closing = self.sign * np.array([-direction[1], direction[0]])  # where closing moves it
+        return self.hinge + self.reach * self.span * direction - off * motion * closing
+
+    def height(self, fraction: float) -> float:
+        return float(self.lo[2] + fraction * (self.hi[2] - self.lo[2]))
+
+
 class SwingDoorClosed:
     """Close <fixture> with a hinged door (the microwave): push the door's outer face, three
     quarters of the way out from the hinge, along the arc the door closes on."""
@@ -367,49 +406,126 @@ class SwingDoorClosed:
         self.fixture = fixture
 
     def __call__(self, scene: Scene) -> list[Phase]:
-        m, d = scene.model, scene.data
-        joint = next(j for j in range(m.njnt) if m.joint(j).name.startswith(self.fixture)
-                     and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)  # fmt: skip
-        name = m.joint(joint).name
-        hinge, sign = d.xanchor[joint][:2].copy(), float(np.sign(d.xaxis[joint][2]))
-        geoms = scene.collision_geoms(np.array([m.jnt_bodyid[joint]]))
-        lo, hi = scene.box(geoms)
-        far = max(geoms, key=lambda g: np.linalg.norm(d.geom_xpos[g][:2] - hinge))
-        far_lo, far_hi = scene.box(np.array([far]))
-        corners = np.array([[x, y] for x in (far_lo[0], far_hi[0])
-                            for y in (far_lo[1], far_hi[1])])  # fmt: skip
-        span = float(np.linalg.norm(corners - hinge, axis=1).max())
-        outward = d.geom_xpos[far][:2] - hinge
-        outward /= max(float(np.linalg.norm(outward)), 1e-9)
-        q0 = scene.joint_qpos(name)
-        push_z = lo[2] + self.HEIGHT * (hi[2] - lo[2])
+        door = Door(scene, self.fixture, self.REACH)
+        push_z = door.height(self.HEIGHT)
 
-        def on_door(ahead: float = 0.0, off: float = 0.0) -> np.ndarray:
-            """(2,) the push point at the door's angle + `ahead`, `off` metres behind its face."""
-            direction = _yaw(sign * (scene.joint_qpos(name) - q0 + ahead))[:2, :2] @ outward
-            closing = sign * np.array([-direction[1], direction[0]])  # where the door moves
-            return hinge + self.REACH * span * direction - off * closing
-
-        def start() -> np.ndarray:
-            return np.array([*on_door(off=self.STANDOFF), hi[2] + 0.05])
-
-        def low() -> np.ndarray:
-            return np.array([*on_door(off=self.STANDOFF), push_z])
-
-        def pushing() -> np.ndarray:
-            return np.array([*on_door(ahead=self.AHEAD), push_z])
-
-        def away() -> np.ndarray:
-            return np.array([*on_door(off=0.12), push_z])
-
-        def shut() -> bool:
-            return scene.joint_qpos(name) > -0.004
+        def at(z: float, **where: float) -> Callable[[], np.ndarray]:
+            return lambda: np.array([*door.point(**where), z])
 
         return [
-            Phase("start", start, CLOSED, tol=0.02),
-            Phase("low", low, CLOSED, tol=0.015),
-            Phase("push", pushing, CLOSED, tol=0.0, limit=250, finished=shut),
-            Phase("away", away, CLOSED, tol=0.0, limit=200),
+            Phase("start", at(door.hi[2] + 0.05, off=self.STANDOFF), CLOSED, tol=0.02),
+            Phase("low", at(push_z, off=self.STANDOFF), CLOSED, tol=0.015),
+            Phase(
+                "push",
+                at(push_z, ahead=self.AHEAD),
+                CLOSED,
+                tol=0.0,
+                limit=250,
+                finished=lambda: door.angle() > -0.004,
+            ),  # fmt: skip
+            Phase("away", at(push_z, off=0.12), CLOSED, tol=0.0, limit=200),
+        ]
+
+
+class CrackDoorOpen:
+    """Open <fixture>, first stage: swing the door about 0.45 rad out by friction on its handle.
+
+    The handle is a bar held off the door by a standoff above and one below, so no finger fits
+    behind it from above. The hand, its finger axis along the swing and leant towards the hinge,
+    presses the handle's free-end side towards the hinge and moves along the swing.
+    """
+
+    TILT = 0.3  # radians the fingertips lean towards the hinge
+    HEIGHT = 0.35  # contact height, as a fraction of the handle's height from its bottom
+    OUT = 0.05  # metres beyond the handle (away from the hinge) where the hand comes down
+    PRESS = 0.015  # metres the hand aims inside the handle's side: the push towards the hinge
+    LEAD = 0.04  # metres ahead along the swing that the hand aims at
+    CRACK = 0.45  # radians open at which the next stage takes over
+
+    def __init__(self, fixture: str) -> None:
+        self.fixture = fixture
+
+    def _frame(self, door: Door) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The handle's (3,) centre now, and the (3,) unit vectors from the hinge out to it and
+        along the opening swing."""
+        centre = door.scene.data.geom_xpos[door.far].copy()
+        radial = np.array([*(centre[:2] - door.hinge), 0.0])
+        radial /= max(float(np.linalg.norm(radial)), 1e-9)
+        opening = -door.sign * np.array([-radial[1], radial[0], 0.0])
+        return centre, radial, opening
+
+    def yaw(self, scene: Scene) -> float:
+        _, _, opening = self._frame(Door(scene, self.fixture, 1.0))
+        return _turn_to(scene.finger_axis(), opening)
+
+    def tilt(self, scene: Scene) -> np.ndarray:
+        _, radial, _ = self._frame(Door(scene, self.fixture, 1.0))
+        return _about(np.cross(-radial, [0.0, 0.0, 1.0]), self.TILT)
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        door = Door(scene, self.fixture, 1.0)
+        lo, hi = scene.box(np.array([door.far]))
+        contact_z = float(lo[2] + self.HEIGHT * (hi[2] - lo[2]))
+        side = 0.022  # metres from the handle's axis to where the hand touches its side
+
+        def at(out: float, lead: float = 0.0, z: float = contact_z) -> Callable[[], np.ndarray]:
+            def target() -> np.ndarray:
+                centre, radial, opening = self._frame(door)
+                return np.array([*(centre + out * radial + lead * opening)[:2], z])
+
+            return target
+
+        return [
+            Phase("high", at(self.OUT + 0.03, z=hi[2] + 0.08), CLOSED, tol=0.02),
+            Phase("beside", at(self.OUT), CLOSED, tol=0.01, limit=30),
+            Phase("touch", at(side), CLOSED, tol=0.006, limit=30),
+            Phase(
+                "crack",
+                at(side - self.PRESS, self.LEAD),
+                CLOSED,
+                tol=0.0,
+                limit=300,
+                finished=lambda: door.angle() < door.q0 - self.CRACK,
+            ),  # fmt: skip
+        ]
+
+
+class PushDoorOpen:
+    """Open <fixture>, second stage: from behind the cracked door, push its inner face near the
+    free end round its arc until LIBERO's predicate holds."""
+
+    REACH = 0.95  # where on the door to push, as a fraction of its span from the hinge
+    AHEAD = 0.35  # radians ahead of the door's current angle that the hand aims at
+    HEIGHT = 0.45  # push height, as a fraction of the door's height from its bottom
+    STANDOFF = 0.04  # metres behind the door's inner face the hand comes down at
+
+    def __init__(self, fixture: str) -> None:
+        self.fixture = fixture
+
+    def yaw(self, scene: Scene) -> float:
+        """The finger axis along the swing, as in the first stage."""
+        return CrackDoorOpen(self.fixture).yaw(scene)
+
+    def __call__(self, scene: Scene) -> list[Phase]:
+        door = Door(scene, self.fixture, self.REACH)
+        push_z = door.height(self.HEIGHT)
+        state = scene.raw.object_states_dict[self.fixture]
+
+        def at(z: float, **where: float) -> Callable[[], np.ndarray]:
+            return lambda: np.array([*door.point(motion=-1.0, **where), z])
+
+        return [
+            Phase("over", at(door.hi[2] + 0.08, off=self.STANDOFF), CLOSED, tol=0.02, limit=40),
+            Phase("low", at(push_z, off=self.STANDOFF), CLOSED, tol=0.015, limit=40),
+            Phase(
+                "push",
+                at(push_z, ahead=self.AHEAD),
+                CLOSED,
+                tol=0.0,
+                limit=250,
+                finished=state.is_open,
+            ),  # fmt: skip
+            Phase("away", at(push_z, off=0.12), CLOSED, tol=0.0, limit=100),
         ]
 
 
@@ -549,6 +665,8 @@ def planner_for(goal: list[list[str]], task: str) -> Callable[[Scene], list[Phas
         return PullDrawerOpen(args[0])
     if predicate == "close":
         return SwingDoorClosed(args[0])
+    if predicate == "open":
+        return Sequence([CrackDoorOpen(args[0]), PushDoorOpen(args[0])])
     if predicate in ("turnon", "turnoff"):
         return TurnKnob(args[0], on=predicate == "turnon")
     if predicate in ("on", "in"):

@@ -13,8 +13,10 @@ from pipeline.envs.conditions import make_env
 from pipeline.envs.libero import STATE_DIM, LiberoEnv, check_cameras, check_tasks
 from pipeline.envs.libero_experts import (
     EXPERT_TASKS,
+    CrackDoorOpen,
     PickAndPlace,
     PullDrawerOpen,
+    PushDoorOpen,
     PushDrawerClosed,
     Upright,
     planner_for,
@@ -139,6 +141,12 @@ def test_the_expert_pulls_a_drawer_open_by_its_handle(task, seed, steps):
     assert expert_succeeds(task, seed, steps)
 
 
+def test_the_expert_cracks_the_microwave_open_then_pushes_its_door_round():
+    sequence = planner_for([["open", "microwave_1"]], "k7")
+    assert [type(stage) for stage in sequence.stages] == [CrackDoorOpen, Upright, PushDoorOpen]
+    assert expert_succeeds("KITCHEN_SCENE7_open_the_microwave", 2, 260)
+
+
 def test_a_two_predicate_goal_is_planned_stage_by_stage():
     goal = [
         ["in", "butter_1", "wooden_cabinet_1_top_region"],
@@ -147,7 +155,7 @@ def test_a_two_predicate_goal_is_planned_stage_by_stage():
     sequence = planner_for(goal, "k10")
     assert [type(stage) for stage in sequence.stages] == [PickAndPlace, Upright, PushDrawerClosed]
     with pytest.raises(InputError, match="no scripted expert for the goal"):
-        planner_for([*goal, ["open", "microwave_1"]], "k10")
+        planner_for([*goal, ["up", "plate_1", "bowl_1"]], "k10")
     task = (
         "KITCHEN_SCENE10_put_the_butter_at_the_front_in_the_top_drawer_of_the_cabinet_and_close_it"
     )
