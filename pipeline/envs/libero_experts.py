@@ -102,6 +102,13 @@ def _about(axis: np.ndarray, angle: float) -> np.ndarray:
     return rot.reshape(3, 3)
 
 
+def _driven(
+    name: str, target: Callable[[], np.ndarray], finished: Callable[[], bool], limit: int = 250
+) -> Phase:
+    """A phase that chases a moving target, hand closed, until `finished` or `limit` steps."""
+    return Phase(name, target, CLOSED, tol=0.0, limit=limit, finished=finished)
+
+
 def _yaw(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -345,14 +352,7 @@ class PullDrawerOpen:
             Phase("front", lifted(self.HOVER, self.STANDOFF), CLOSED, tol=0.01),
             Phase("over", lifted(self.HOVER, -self.REACH), CLOSED, tol=0.008),
             Phase("press", lifted(-self.PRESS), CLOSED, tol=1.0, hold=8),
-            Phase(
-                "pull",
-                lifted(-self.PRESS, self.LEAD),
-                CLOSED,
-                tol=0.0,
-                limit=250,
-                finished=state.is_open,
-            ),  # fmt: skip
+            _driven("pull", lifted(-self.PRESS, self.LEAD), state.is_open),
             Phase("up", lifted(0.08), CLOSED, tol=0.02, limit=200),
         ]
 
@@ -415,14 +415,7 @@ class SwingDoorClosed:
         return [
             Phase("start", at(door.hi[2] + 0.05, off=self.STANDOFF), CLOSED, tol=0.02),
             Phase("low", at(push_z, off=self.STANDOFF), CLOSED, tol=0.015),
-            Phase(
-                "push",
-                at(push_z, ahead=self.AHEAD),
-                CLOSED,
-                tol=0.0,
-                limit=250,
-                finished=lambda: door.angle() > -0.004,
-            ),  # fmt: skip
+            _driven("push", at(push_z, ahead=self.AHEAD), lambda: door.angle() > -0.004),
             Phase("away", at(push_z, off=0.12), CLOSED, tol=0.0, limit=200),
         ]
 
@@ -468,6 +461,9 @@ class CrackDoorOpen:
         contact_z = float(lo[2] + self.HEIGHT * (hi[2] - lo[2]))
         side = 0.022  # metres from the handle's axis to where the hand touches its side
 
+        def cracked() -> bool:
+            return door.angle() < door.q0 - self.CRACK
+
         def at(out: float, lead: float = 0.0, z: float = contact_z) -> Callable[[], np.ndarray]:
             def target() -> np.ndarray:
                 centre, radial, opening = self._frame(door)
@@ -479,14 +475,7 @@ class CrackDoorOpen:
             Phase("high", at(self.OUT + 0.03, z=hi[2] + 0.08), CLOSED, tol=0.02),
             Phase("beside", at(self.OUT), CLOSED, tol=0.01, limit=30),
             Phase("touch", at(side), CLOSED, tol=0.006, limit=30),
-            Phase(
-                "crack",
-                at(side - self.PRESS, self.LEAD),
-                CLOSED,
-                tol=0.0,
-                limit=300,
-                finished=lambda: door.angle() < door.q0 - self.CRACK,
-            ),  # fmt: skip
+            _driven("crack", at(side - self.PRESS, self.LEAD), cracked, limit=300),
         ]
 
 
@@ -517,14 +506,7 @@ class PushDoorOpen:
         return [
             Phase("over", at(door.hi[2] + 0.08, off=self.STANDOFF), CLOSED, tol=0.02, limit=40),
             Phase("low", at(push_z, off=self.STANDOFF), CLOSED, tol=0.015, limit=40),
-            Phase(
-                "push",
-                at(push_z, ahead=self.AHEAD),
-                CLOSED,
-                tol=0.0,
-                limit=250,
-                finished=state.is_open,
-            ),  # fmt: skip
+            _driven("push", at(push_z, ahead=self.AHEAD), state.is_open),
             Phase("away", at(push_z, off=0.12), CLOSED, tol=0.0, limit=100),
         ]
 
