@@ -309,7 +309,6 @@ class PullDrawerOpen:
     STANDOFF = 0.05  # metres in front of the handle where the hand comes down
     PRESS = 0.015  # metres below the handle's top that the hand aims at: the push down
     LEAD = 0.04  # metres ahead of the handle, along the opening, that the hand aims at
-    REACH = 0.0  # metres past the handle's middle, towards the cabinet, that the hand slides to
     HOVER = 0.02  # metres above the handle's top the grip site slides over at (the finger
     # meshes reach 1.3 cm below the site)
 
@@ -350,7 +349,7 @@ class PullDrawerOpen:
         return [
             Phase("out", lifted(0.10, self.STANDOFF), CLOSED, tol=0.02),
             Phase("front", lifted(self.HOVER, self.STANDOFF), CLOSED, tol=0.01),
-            Phase("over", lifted(self.HOVER, -self.REACH), CLOSED, tol=0.008),
+            Phase("over", lifted(self.HOVER), CLOSED, tol=0.008),
             Phase("press", lifted(-self.PRESS), CLOSED, tol=1.0, hold=8),
             _driven("pull", lifted(-self.PRESS, self.LEAD), state.is_open),
             Phase("up", lifted(0.08), CLOSED, tol=0.02, limit=200),

@@ -49,9 +49,10 @@ def thread_context(width: int, height: int) -> object | None:
     return _contexts[key]
 
 
-def make_current(width: int = 1, height: int = 1) -> None:
-    """Make the thread's shared context current (before freeing a renderer's `MjrContext`)."""
-    context = thread_context(width, height)
+def make_current() -> None:
+    """Make the thread's shared context current, if it has one (before freeing a renderer's
+    `MjrContext`)."""
+    context = _contexts.get((os.getpid(), threading.get_ident()))
     if context is not None:
         context.make_current()
 
