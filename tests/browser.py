@@ -10,6 +10,9 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+# Software compositing and no /dev/shm: headless Chromium in a container, as CI runs it.
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"]
+SCREENSHOT_TRIES = 3
 IMAGES_LOADED = """() => Array.from(document.images).map(i => ({
     src: i.src.slice(0, 40), loaded: i.complete && i.naturalWidth > 0}))"""
 
@@ -41,7 +44,7 @@ def visit_offline(page_file: Path, screenshot: Path) -> PageVisit:
     visit, url = PageVisit(), page_file.resolve().as_uri()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium_path(), headless=True,
-                                    args=["--no-sandbox"])  # fmt: skip
+                                    args=CHROMIUM_ARGS)  # fmt: skip
         try:
             context = browser.new_context(offline=True)
             page = context.new_page()
@@ -52,7 +55,22 @@ def visit_offline(page_file: Path, screenshot: Path) -> PageVisit:
             page.on("pageerror", lambda e: visit.page_errors.append(str(e)))
             page.goto(url, wait_until="load")
             visit.images = page.evaluate(IMAGES_LOADED)
-            page.screenshot(path=str(screenshot), full_page=True)
+            screenshot_with_retries(page, screenshot)
         finally:
             browser.close()
     return visit
+
+
+def screenshot_with_retries(page, screenshot: Path) -> None:
+    """A full-page screenshot. Headless Chromium now and then fails to capture a frame on a busy
+    machine ("Unable to capture screenshot"); that says nothing about the page, so try again."""
+    from playwright.sync_api import Error
+
+    for attempt in range(1, SCREENSHOT_TRIES + 1):
+        try:
+            page.screenshot(path=str(screenshot), full_page=True)
+            return
+        except Error as error:
+            if attempt == SCREENSHOT_TRIES or "Unable to capture screenshot" not in str(error):
+                raise
+            page.wait_for_timeout(500 * attempt)
