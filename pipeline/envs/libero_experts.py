@@ -10,7 +10,8 @@ side). Goal families:
   Open <microwave>                 crack the door open by friction on its handle's side, then
                                    push its inner face round the hinge
   Turnon / Turnoff <stove>         push the knob's lever round its axis
-  On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release
+  On A B / In A B_region           grasp A from above (a bowl by its rim), carry, lower, release;
+                                   next to a taller neighbour: come in high, lean, slide A out
   several predicates               each one's plan in the BDDL's order (`Sequence`)
 Only tasks listed in `EXPERT_TASKS` were measured at >= 90% success on the bundled init states
 (`tests/bench/bench_libero_experts.py`); the render stage refuses the others.
@@ -37,6 +38,7 @@ CLEARANCE = 0.08  # height above an object's top to travel at
 EXPERT_TASKS: tuple[str, ...] = (
     "KITCHEN_SCENE1_open_the_bottom_drawer_of_the_cabinet",
     "KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet",
+    "KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet_and_put_the_bowl_in_it",
     "KITCHEN_SCENE1_put_the_black_bowl_on_the_plate",
     "KITCHEN_SCENE2_open_the_top_drawer_of_the_cabinet",
     "KITCHEN_SCENE3_turn_on_the_stove",
@@ -556,10 +558,44 @@ class TurnKnob:
 
 
 class PickAndPlace:
-    """On A B / In A B_region: grasp A from above, carry it over B, lower it and let go."""
+    """On A B / In A B_region: grasp A from above, carry it over B, lower it and let go.
+
+    A crowded A (a taller neighbour, such as an opened drawer, within `CROWDED` of its box) is
+    approached at carry height, with the hand turned there and leant so that the wrist stays
+    clear of the neighbour, and is slid out away from it before it is lifted (a drawer pulled
+    out over a bowl's rim would tip it off the fingers)."""
+
+    CROWDED = 0.02  # metres between A's box and a taller neighbour's that crowd the hand
+    TALLER = 0.03  # metres a neighbour's top must rise above A's to crowd it
+    LEAN = 0.4  # radians the fingertips lean towards a crowding neighbour
+    SLIDE = 0.04  # metres A is slid away from a crowding neighbour before the lift
 
     def __init__(self, obj: str, target: str) -> None:
         self.obj, self.target = obj, target
+
+    def _crowding(self, scene: Scene) -> np.ndarray | None:
+        """(3,) unit xy direction from A towards its nearest crowding neighbour, or None."""
+        lo, hi = scene.object_box(self.obj)
+        centre = (lo[:2] + hi[:2]) / 2
+        nearest, towards = np.inf, None
+        for name in (*scene.raw.fixtures_dict, *scene.raw.objects_dict):
+            if name == self.obj:
+                continue
+            other_lo, other_hi = scene.object_box(name)
+            if other_hi[2] <= hi[2] + self.TALLER:
+                continue
+            gap = np.maximum(np.maximum(other_lo[:2] - hi[:2], lo[:2] - other_hi[:2]), 0.0)
+            offset = np.clip(centre, other_lo[:2], other_hi[:2]) - centre
+            if float(np.linalg.norm(gap)) < nearest and np.linalg.norm(offset) > 1e-6:
+                nearest, towards = float(np.linalg.norm(gap)), offset / np.linalg.norm(offset)
+        return None if towards is None or nearest > self.CROWDED else np.array([*towards, 0.0])
+
+    def tilt(self, scene: Scene) -> np.ndarray:
+        """Lean the fingertips towards a crowding neighbour, the wrist above them away."""
+        towards = self._crowding(scene)
+        if towards is None:
+            return np.eye(3)
+        return _about(np.cross(towards, [0.0, 0.0, 1.0]), self.LEAN)
 
     def _destination(self, scene: Scene) -> tuple[np.ndarray, float]:
         """(xy centre, top height) of where A goes."""
@@ -613,8 +649,21 @@ class PickAndPlace:
         def at_grasp() -> np.ndarray:
             return grasp
 
-        def lifted() -> np.ndarray:
+        towards = self._crowding(scene)
+        slid = grasp if towards is None else grasp - self.SLIDE * towards + [0.0, 0.0, 0.01]
+        start = scene.eef()
+
+        def risen() -> np.ndarray:
+            return np.array([start[0], start[1], carry_z])
+
+        def across() -> np.ndarray:
             return np.array([grasp[0], grasp[1], carry_z])
+
+        def slid_out() -> np.ndarray:
+            return slid
+
+        def lifted() -> np.ndarray:
+            return np.array([slid[0], slid[1], carry_z])
 
         def over_destination() -> np.ndarray:
             return np.array([release[0], release[1], carry_z])
@@ -622,10 +671,16 @@ class PickAndPlace:
         def at_release() -> np.ndarray:
             return release
 
+        approach = [Phase("over", over_object, OPEN, tol=0.015)]
+        if towards is not None:
+            approach = [Phase("rise", risen, OPEN, tol=0.02),
+                        Phase("across", across, OPEN, tol=0.02), *approach]  # fmt: skip
+        slide = [] if towards is None else [Phase("slide", slid_out, CLOSED, tol=0.01, limit=40)]
         return [
-            Phase("over", over_object, OPEN, tol=0.015),
+            *approach,
             Phase("down", at_grasp, OPEN, tol=0.008),
             Phase("close", at_grasp, CLOSED, tol=1.0, hold=12),
+            *slide,
             Phase("lift", lifted, CLOSED, tol=0.02),
             Phase("carry", over_destination, CLOSED, tol=0.015, limit=120),
             Phase("lower", at_release, CLOSED, tol=0.01),

@@ -162,6 +162,25 @@ def test_a_two_predicate_goal_is_planned_stage_by_stage():
     assert expert_succeeds(task, 1, 350)
 
 
+def test_a_bowl_crowded_by_the_drawer_just_opened_is_slid_out_before_it_is_lifted():
+    """The open drawer overhangs the bowl's rim on this start state: lifted straight up, the bowl
+    tipped off the fingers. Approached at carry height and slid out first, it goes in."""
+    env = LiberoEnv("KITCHEN_SCENE1_open_the_top_drawer_of_the_cabinet_and_put_the_bowl_in_it",
+                    SETTINGS)  # fmt: skip
+    try:
+        assert first_success(env, 5, 320) is not None
+        phases = [phase.name for phase in env._expert.plan]
+        assert phases[:3] == ["rise", "across", "over"] and phases.index("slide") == 5
+    finally:
+        env.close()
+    plate = LiberoEnv("KITCHEN_SCENE1_put_the_black_bowl_on_the_plate", SETTINGS)
+    try:  # nothing crowds this bowl: the plain plan
+        plate.expert_action(plate.reset(0))
+        assert [phase.name for phase in plate._expert.plan][:4] == ["over", "down", "close", "lift"]
+    finally:
+        plate.close()
+
+
 def test_fast_quality_renders_lighter_meshes_with_the_same_physics(drawer_env):
     full = LiberoEnv(DRAWER, RenderSettings(("agentview",), 32, 32, "default"))
     try:
