@@ -584,10 +584,12 @@ class PickAndPlace:
             other_lo, other_hi = scene.object_box(name)
             if other_hi[2] <= hi[2] + self.TALLER:
                 continue
-            gap = np.maximum(np.maximum(other_lo[:2] - hi[:2], lo[:2] - other_hi[:2]), 0.0)
+            gaps = np.maximum(np.maximum(other_lo[:2] - hi[:2], lo[:2] - other_hi[:2]), 0.0)
+            gap = float(np.linalg.norm(gaps))
             offset = np.clip(centre, other_lo[:2], other_hi[:2]) - centre
-            if float(np.linalg.norm(gap)) < nearest and np.linalg.norm(offset) > 1e-6:
-                nearest, towards = float(np.linalg.norm(gap)), offset / np.linalg.norm(offset)
+            reach = float(np.linalg.norm(offset))
+            if gap < nearest and reach > 1e-6:
+                nearest, towards = gap, offset / reach
         return None if towards is None or nearest > self.CROWDED else np.array([*towards, 0.0])
 
     def tilt(self, scene: Scene) -> np.ndarray:
