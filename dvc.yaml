@@ -74,7 +74,7 @@ stages:
       metrics:
         - data/metrics/ingest/${key}.json
 
-  encode:
+  encode: &encode
     matrix:
       suite: ${sweep.suites}
       encoder: ${encoders}   # its keys
@@ -126,7 +126,7 @@ stages:
     metrics:
       - data/metrics/encode/${item.suite}/${item.encoder}.json
 
-  train:
+  train: &train
     matrix:
       suite: ${sweep.suites}
       encoder: ${sweep.encoders}
@@ -176,7 +176,7 @@ stages:
     metrics:
       - data/metrics/train/${item.suite}/${item.encoder}/${item.seed}.json
 
-  train_blind:
+  train_blind: &train_blind
     matrix:
       suite: ${sweep.suites}
       seed: ${sweep.seeds}
@@ -223,7 +223,7 @@ stages:
     metrics:
       - data/metrics/train/${item.suite}/blind/${item.seed}.json
 
-  evaluate:
+  evaluate: &evaluate
     matrix:
       suite: ${sweep.suites}
       encoder: ${sweep.encoders}
@@ -279,7 +279,7 @@ stages:
     metrics:
       - data/metrics/eval/${item.suite}/${item.encoder}/${item.seed}.json
 
-  evaluate_blind:
+  evaluate_blind: &evaluate_blind
     matrix:
       suite: ${sweep.suites}
       seed: ${sweep.seeds}
@@ -333,7 +333,7 @@ stages:
     metrics:
       - data/metrics/eval/${item.suite}/blind/${item.seed}.json
 
-  train_act:   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
+  train_act: &train_act   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
     matrix:
       suite: ${sweep.suites}
       encoder: ${sweep.act_encoders}
@@ -383,7 +383,7 @@ stages:
     metrics:
       - data/metrics/train/${item.suite}/${item.encoder}+act/${item.seed}.json
 
-  evaluate_act:   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
+  evaluate_act: &evaluate_act   # LeRobot's ACT beside BAKU for sweep.act_encoders: the report's rows <encoder>+act
     matrix:
       suite: ${sweep.suites}
       encoder: ${sweep.act_encoders}
@@ -468,6 +468,7 @@ stages:
     params:
       - evaluate        # its conditions, per suite
       - sweep.suites
+      - sweep.slice.suites
       - render
       - ingest
       - report
@@ -579,6 +580,48 @@ stages:
       - data/features/${item.suite}/${item.model}.zarr
     metrics:
       - data/metrics/encode/${item.suite}/${item.model}.json
+
+  # The slice (sweep.slice): the same stages over a smaller grid of other suites, with its own
+  # encoders and seeds (DVC's matrix cannot leave combinations out of one grid).
+  encode_slice:
+    <<: *encode
+    matrix:
+      suite: ${sweep.slice.suites}
+      encoder: ${sweep.slice.encoders}
+  train_slice:
+    <<: *train
+    matrix:
+      suite: ${sweep.slice.suites}
+      encoder: ${sweep.slice.encoders}
+      seed: ${sweep.slice.seeds}
+  train_blind_slice:
+    <<: *train_blind
+    matrix:
+      suite: ${sweep.slice.suites}
+      seed: ${sweep.slice.seeds}
+  evaluate_slice:
+    <<: *evaluate
+    matrix:
+      suite: ${sweep.slice.suites}
+      encoder: ${sweep.slice.encoders}
+      seed: ${sweep.slice.seeds}
+  evaluate_blind_slice:
+    <<: *evaluate_blind
+    matrix:
+      suite: ${sweep.slice.suites}
+      seed: ${sweep.slice.seeds}
+  train_act_slice:
+    <<: *train_act
+    matrix:
+      suite: ${sweep.slice.suites}
+      encoder: ${sweep.slice.act_encoders}
+      seed: ${sweep.slice.seeds}
+  evaluate_act_slice:
+    <<: *evaluate_act
+    matrix:
+      suite: ${sweep.slice.suites}
+      encoder: ${sweep.slice.act_encoders}
+      seed: ${sweep.slice.seeds}
 
 plots:
   - slot-pretraining-loss:

@@ -29,7 +29,8 @@ ParamsOption = Annotated[Path, typer.Option("--params", "-p", help="The params f
 DemosOption = Annotated[Path | None, typer.Option(help="Demo store [default: data/demos/<suite>].")]
 SuiteOption = Annotated[
     str | None,
-    typer.Option(help="A suite of `sweep.suites` [default: its first]; dvc.yaml gives each."),
+    typer.Option(help="A suite of `sweep.suites` or `sweep.slice.suites` [default: the first "
+                 "of `sweep.suites`]; dvc.yaml gives each."),
 ]
 MetricsOption = Annotated[Path | None, typer.Option(help="Where to write the run's metrics JSON.")]
 PolicyTypeOption = Annotated[
@@ -302,7 +303,8 @@ def report(
     ] = Path("data/models/slots"),
     metrics: MetricsOption = None,
 ) -> None:
-    """Tables in the paper's layout for every suite of `sweep.suites`, bar charts and galleries,
+    """Tables in the paper's layout for every swept suite (`sweep.suites`, `sweep.slice.suites`),
+    bar charts and galleries,
     as Markdown and offline HTML."""
     from pipeline.config import load_params
     from pipeline.envs import SUITES
@@ -314,7 +316,7 @@ def report(
     cfg = load_params(params)
     out.mkdir(parents=True, exist_ok=True)
     galleries = []
-    for suite in cfg.sweep.suites:
+    for suite in cfg.sweep.all_suites:
         source, conditions = cfg.demo_source(suite), cfg.evaluate.in_suite(suite).conditions
         tasks = source.tasks or SUITES.get(suite).tasks()[:3]  # an ingest of every file: 3 shown
         settings = RenderSettings((source.cameras[0],), 128, 128, "fast")
@@ -322,7 +324,7 @@ def report(
         galleries.append(condition_gallery(tasks, conditions, settings, source.cameras[0],
                                            picture, suite=suite))  # fmt: skip
     images = [*galleries, *sorted(slot_galleries.glob("*/masks.png"))]
-    suites = [*cfg.sweep.suites, *cfg.report.scored]
+    suites = [*cfg.sweep.all_suites, *cfg.report.scored]
     title = "manirep: " + ", ".join(suites)
     scores = load_slot_scores(slot_galleries)
     result = build_report({s: evals / s for s in suites}, out, images, title, cfg.report, scores)

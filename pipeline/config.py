@@ -273,6 +273,42 @@ class EvalConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SliceConfig:
+    """A second, smaller grid of policies over other suites than the main sweep's: suites x
+    encoders x seeds (plus the blind baseline and ACT), e.g. LIBERO and SO-100 beside a full
+    MetaWorld sweep. Its encoders are entries of `encoders:` (slot models pretrained here are
+    swept in the main grid only)."""
+
+    suites: tuple[str, ...] = ()
+    """Suites swept at this smaller scale (none: no slice); each in one grid only."""
+    encoders: tuple[str, ...] = ()
+    """Encoders (names under `encoders:`) encoded and trained on in these suites."""
+    seeds: tuple[int, ...] = (0,)
+    """Training seeds in these suites."""
+    act_encoders: tuple[str, ...] = ()
+    """Encoders of `encoders` also trained with ACT here: rows `<encoder>+act`."""
+
+    def __post_init__(self) -> None:
+        _check_grid(self.suites, self.encoders, self.seeds, self.act_encoders, "sweep.slice")
+
+
+def _check_grid(suites: tuple[str, ...], encoders: tuple[str, ...], seeds: tuple[int, ...],
+                act_encoders: tuple[str, ...], where: str) -> None:  # fmt: skip
+    """Refuse repeated names or seeds, no seed, and ACT encoders outside the grid's encoders."""
+    if len(set(seeds)) != len(seeds) or len(set(encoders)) != len(encoders):
+        raise InputError(f"{where}: encoders and seeds must not repeat: {list(encoders)}, "
+                         f"{list(seeds)}")  # fmt: skip
+    if not seeds:
+        raise InputError(f"{where}: seeds must name at least one seed")
+    if len(set(suites)) != len(suites):
+        raise InputError(f"{where}: suites must not repeat: {list(suites)}")
+    outside = [e for e in act_encoders if e not in encoders]
+    if outside or len(set(act_encoders)) != len(act_encoders):
+        raise InputError(f"{where}: act_encoders must be encoders of {where}.encoders "
+                         f"{list(encoders)}, each once; got {list(act_encoders)}")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """Which policies the pipeline trains and evaluates: suites x encoders x seeds (DVC matrix
     stages)."""
@@ -287,20 +323,22 @@ class SweepConfig:
     act_encoders: tuple[str, ...] = ()
     """Encoders of `encoders` whose policies are also trained with ACT (`train.act`) beside
     BAKU, per suite and seed; the report's rows `<encoder>+act`, compared with `<encoder>`."""
+    slice: SliceConfig = dataclasses.field(default_factory=SliceConfig)
+    """A smaller grid over other suites (`sweep.slice`); empty by default."""
 
     def __post_init__(self) -> None:
-        if len(set(self.seeds)) != len(self.seeds) or len(set(self.encoders)) != len(self.encoders):
-            raise InputError(
-                f"encoders and seeds must not repeat: {list(self.encoders)}, {list(self.seeds)}"
-            )
-        if not self.seeds:
-            raise InputError("seeds must name at least one seed")
-        if not self.suites or len(set(self.suites)) != len(self.suites):
-            raise InputError(f"suites must be non-empty and not repeat: {list(self.suites)}")
-        outside = [e for e in self.act_encoders if e not in self.encoders]
-        if outside or len(set(self.act_encoders)) != len(self.act_encoders):
-            raise InputError(f"act_encoders must be encoders of sweep.encoders "
-                             f"{list(self.encoders)}, each once; got {list(self.act_encoders)}")  # fmt: skip
+        if not self.suites:
+            raise InputError("sweep.suites must name at least one suite")
+        _check_grid(self.suites, self.encoders, self.seeds, self.act_encoders, "sweep")
+        both = sorted(set(self.suites) & set(self.slice.suites))
+        if both:
+            raise InputError(f"suites {both} are in both sweep.suites and sweep.slice.suites: "
+                             "each suite is swept in one grid")  # fmt: skip
+
+    @property
+    def all_suites(self) -> tuple[str, ...]:
+        """Every simulated suite: the main grid's, then the slice's."""
+        return (*self.suites, *self.slice.suites)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -374,32 +412,45 @@ class Params:
                 f"pretrain {unnamed}: name the suite whose demos train each slot model, "
                 f"e.g. `suite: {self.sweep.suites[0]}` (one of {sorted(self.render)})"
             )
-        if self.sweep.act_encoders and self.train.policy != "baku":
-            raise InputError(f"sweep.act_encoders trains ACT beside BAKU, so train.policy must be "
+        not_encoders = [e for e in self.sweep.slice.encoders if e not in self.encoders]
+        if not_encoders:
+            raise InputError(
+                f"sweep.slice.encoders {not_encoders} are not under `encoders:` "
+                f"({sorted(self.encoders)}); slot models of `pretrain:` are swept in the main grid "
+                "(sweep.encoders) only"
+            )
+        with_act = self.sweep.act_encoders or self.sweep.slice.act_encoders
+        if with_act and self.train.policy != "baku":
+            raise InputError(f"act_encoders train ACT beside BAKU, so train.policy must be "
                              f"baku; got {self.train.policy!r}")  # fmt: skip
-        simulated = set(self.report.scored) & set(self.sweep.suites)
+        simulated = set(self.report.scored) & set(self.sweep.all_suites)
         if simulated:
-            raise InputError(f"report.scored {sorted(simulated)} are in sweep.suites: a suite is "
+            raise InputError(f"report.scored {sorted(simulated)} are swept (sweep.suites or "
+                             "sweep.slice.suites): a suite is "
                              "rolled out in simulation or scored by hand, not both")  # fmt: skip
         twice = sorted(set(self.render) & set(self.ingest))
         if twice:
             raise InputError(f"suites {twice} are under both `render:` and `ingest:`; keep one")
-        wanted = [*self.sweep.suites, *(c.suite for c in self.pretrain.values())]
+        wanted = [*self.sweep.all_suites, *(c.suite for c in self.pretrain.values())]
         sources = {**self.render, **self.ingest}
         missing = sorted({s for s in wanted if s not in sources})
         if missing:
             raise InputError(
-                f"suites {missing} (sweep.suites, pretrain.<name>.suite) have no render or ingest "
+                f"suites {missing} (sweep.suites, sweep.slice.suites, pretrain.<name>.suite) "
+                "have no render or ingest "
                 f"section; render has {sorted(self.render)}, ingest {sorted(self.ingest)}"
             )
 
     def for_suite(self, suite: str | None = None) -> Params:
         """These params as one suite's stages see them: `suite` (default: the first of
         `sweep.suites`) set in encode, train and evaluate, with `evaluate.per_suite.<suite>`
-        applied. A suite outside `sweep.suites` is an error naming them."""
+        applied. A suite in neither grid (`sweep.suites`, `sweep.slice.suites`) is an error
+        naming them."""
         suite = suite or self.sweep.suites[0]
-        if suite not in self.sweep.suites:
-            raise InputError(f"suite {suite!r} is not in sweep.suites {list(self.sweep.suites)}")
+        if suite not in self.sweep.all_suites:
+            slice_note = f" or sweep.slice.suites {list(self.sweep.slice.suites)}"
+            raise InputError(f"suite {suite!r} is not in sweep.suites {list(self.sweep.suites)}"
+                             f"{slice_note if self.sweep.slice.suites else ''}")  # fmt: skip
         evaluate = self.evaluate.in_suite(suite)
         return dataclasses.replace(
             self,

@@ -89,8 +89,14 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'pretrain@dinosaur'" in first
     assert "Running stage 'encode_slots@metaworld-dinosaur'" in first
     assert "Running stage 'evaluate@metaworld-dinosaur-0'" in first
+    for stage in ("render@so100", "encode_slice@so100-efficientnet_lite0",
+                  "train_slice@so100-efficientnet_lite0-0", "train_blind_slice@so100-0",
+                  "evaluate_slice@so100-efficientnet_lite0-0", "evaluate_blind_slice@so100-0"):
+        assert f"Running stage '{stage}'" in first  # the slice: a second, smaller grid
+    assert "encode_slots@so100-dinosaur" not in first  # slot models are swept in the main grid
     assert "Running stage 'report'" in first
     assert (repo / "data/report/report.html").is_file()
+    assert "so100" in (repo / "data/report/report.md").read_text()
 
     check_stage_deps(repo, tmp_path / "trace")
     check_report_in_browser(repo / "data/report/report.html", tmp_path / "report.png")

@@ -163,3 +163,57 @@ def test_policy_type_on_the_command_line_overrides_train_policy(tmp_path):
     assert with_policy(base, None) is base
     with pytest.raises(ConfigError, match="--policy-type"):
         with_policy(base, "diffusion")
+
+
+def test_the_slice_fans_out_its_own_smaller_grid(tmp_path):
+    """MetaWorld on the main grid, LIBERO on the slice with fewer encoders and seeds."""
+    from tests.conftest import REPO
+
+    two = yaml.safe_load((REPO / "params.yaml").read_text())
+    two["render"]["libero"] = {"tasks": ["k3-turn-on-the-stove"]}
+    two["sweep"].update(encoders=["efficientnet_lite0", "kmeans_slots"], seeds=[0, 1])
+    two["sweep"]["slice"] = {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
+                             "seeds": [0], "act_encoders": ["efficientnet_lite0"]}  # fmt: skip
+    listed = set(stage_names(tmp_path, two))
+    assert {"train@metaworld-kmeans_slots-1", "train_blind@metaworld-1"} <= listed
+    assert {"render@libero", "encode_slice@libero-efficientnet_lite0",
+            "train_slice@libero-efficientnet_lite0-0", "train_blind_slice@libero-0",
+            "evaluate_slice@libero-efficientnet_lite0-0", "evaluate_blind_slice@libero-0",
+            "train_act_slice@libero-efficientnet_lite0-0",
+            "evaluate_act_slice@libero-efficientnet_lite0-0"} <= listed  # fmt: skip
+    libero = {name for name in listed if "libero" in name}
+    assert not {n for n in libero if "kmeans" in n or n.endswith("-1") or "slots@" in n}
+    assert not any(name.startswith(("encode@libero", "train@libero")) for name in listed)
+
+
+def test_a_slice_suite_is_one_of_the_suites_stages_take():
+    p = params(sweep={"suites": ["metaworld"], "slice": {"suites": ["libero"]}})
+    assert p.for_suite("libero").evaluate.suite == "libero"
+    assert p.sweep.all_suites == ("metaworld", "libero")
+    expected = r"'so100' is not in sweep.suites \['metaworld'\] or sweep.slice.suites \['libero'\]"
+    with pytest.raises(InputError, match=expected):
+        p.for_suite("so100")
+
+
+@pytest.mark.parametrize("sweep,match", [
+    ({"suites": ["metaworld"], "slice": {"suites": ["metaworld"]}}, r"in both sweep.suites"),
+    ({"slice": {"suites": ["libero"], "encoders": ["videosaur"]}},
+     r"sweep.slice.encoders \['videosaur'\] are not under `encoders:`"),
+    ({"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
+                "act_encoders": ["kmeans_slots"]}}, r"sweep.slice: act_encoders must be"),
+    ({"slice": {"suites": ["libero"], "seeds": []}}, r"sweep.slice: seeds must name"),
+    ({"slice": {"suites": ["robocasa"]}}, r"suites \['robocasa'\] .* have no render or ingest"),
+    ({"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0", "efficientnet_lite0"]}},
+     r"must not repeat"),
+])  # fmt: skip
+def test_a_bad_slice_is_refused_at_load(sweep, match):
+    with pytest.raises(ConfigError, match=match):
+        params(sweep=sweep, encoders={"efficientnet_lite0": {}},
+               pretrain={"videosaur": {"model": "videosaur", "suite": "metaworld"}})  # fmt: skip
+
+
+def test_act_in_a_slice_needs_baku_as_the_main_policy():
+    with pytest.raises(ConfigError, match="train.policy must be baku"):
+        params(sweep={"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
+                                "act_encoders": ["efficientnet_lite0"]}},
+               encoders={"efficientnet_lite0": {}}, train={"policy": "act"})  # fmt: skip

@@ -50,6 +50,13 @@ sweep:
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots, oracle_slots, dinosaur, videosaur]
   seeds: [0, 1]
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
+  # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
+  # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
+  slice:
+    suites: []
+    encoders: []
+    seeds: [0]
+    act_encoders: []
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).

@@ -61,6 +61,13 @@ sweep:
              dinosaur_dinov2, dinosaur_star, videosaur_dinov2, videosaur_star]
   seeds: [0, 1, 2]
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
+  # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
+  # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
+  slice:
+    suites: []
+    encoders: []
+    seeds: [0]
+    act_encoders: []
 # DINOSAUR* and VIDEOSAUR*: slot attention over frozen DINOv2 ViT-B/14, retrained on robot video
 # with the paper's settings (its table of pre-training configurations). Without `sources` they
 # train on the rendered demonstrations; the paper's robot mixture is LeRobot-format datasets:

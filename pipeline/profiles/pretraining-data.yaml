@@ -51,6 +51,13 @@ sweep:
   encoders: [videosaur_dinov2, videosaur_bridge, videosaur_fractal, videosaur_droid, videosaur_mixture]
   seeds: [0, 1, 2]
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
+  # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
+  # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
+  slice:
+    suites: []
+    encoders: []
+    seeds: [0]
+    act_encoders: []
 # VIDEOSAUR* with the paper's pre-training settings; only the training video differs.
 pretrain:
   videosaur_bridge: &videosaur

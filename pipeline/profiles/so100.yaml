@@ -46,6 +46,13 @@ sweep:
   encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots]
   seeds: [0]
   act_encoders: [efficientnet_lite0, efficientnet_lite0_dense, kmeans_slots]  # rows <encoder>+act
+  # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
+  # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
+  slice:
+    suites: []
+    encoders: []
+    seeds: [0]
+    act_encoders: []
 
 # No slot pretraining here: the learned slot models are the default profile's (MetaWorld).
 pretrain: {}

@@ -1,4 +1,5 @@
-# tiny: every stage for real, in a few minutes (the end-to-end smoke test runs this).
+# tiny: every stage for real, in a few minutes (the end-to-end smoke test runs this); so100 is
+# swept in the slice, the second grid.
 render:
   metaworld:
     tasks: [button-press]
@@ -7,11 +8,20 @@ render:
     resolution: [32, 32]
     chunk_frames: 16
     shard_frames: 64
+  so100:
+    tasks: [lift-cube]
+    demos_per_task: 1
+    cameras: [side]
+    resolution: [32, 32]
+    horizon: 200
+    chunk_frames: 16
+    shard_frames: 64
 ingest: {}
 encoders:
   efficientnet_lite0: {image_size: 32}
 encode: {batch_size: 16}
-sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0], act_encoders: [efficientnet_lite0]}
+sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0], act_encoders: [efficientnet_lite0],
+        slice: {suites: [so100], encoders: [efficientnet_lite0], seeds: [0], act_encoders: []}}
 train:
   steps: 5
   batch_size: 8

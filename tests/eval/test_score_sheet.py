@@ -64,5 +64,5 @@ def test_a_sheet_of_another_layout_and_a_scored_simulated_suite_are_refused(tmp_
     (tmp_path / "s.csv").write_text("task,ok\nbanana_bowl,1\n")
     with pytest.raises(InputError, match=r"required \['task', 'condition', 'rollout', 'success'\]"):
         read_sheet(tmp_path / "s.csv")
-    with pytest.raises(ConfigError, match=r"report.scored \['metaworld'\] are in sweep.suites"):
+    with pytest.raises(ConfigError, match=r"report.scored \['metaworld'\] are swept"):
         from_mapping(Params, {"report": {"scored": ["metaworld"]}})
