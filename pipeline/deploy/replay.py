@@ -4,12 +4,14 @@
 each `get_observation` serves the episode's next recorded step (the proprio as joint values, a
 frame per camera), and every `send_action` is kept in `sent`, not executed.
 `manirep deploy --replay STORE` runs a policy against it: the whole deploy loop (capture, encode,
-policy, clamp, send) with no arm attached; the tests and the deploy benchmark use it so.
+policy, clamp, send) with no arm attached; the tests and the deploy benchmark use it so. LeRobot's
+own tools take it as `--robot.type=manirep_replay --robot.store=STORE` (the plugin registers it).
 Shape legend: T steps, P proprio, A action, H x W x 3 frames.
 """
 
 from __future__ import annotations
 
+import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,6 +79,9 @@ class ReplayRobotConfig(RobotConfig):
 
     store: str = ""
     episode: int = 0
+    sent_log: str = ""
+    """A JSON-lines file that gets one line per action sent (with the index of the recorded step
+    last observed), for runs in another process such as `lerobot-rollout`; "" writes none."""
     calibration_dir: Path | None = field(
         default_factory=lambda: Path(tempfile.gettempdir()) / "manirep-replay-calibration"
     )
@@ -90,6 +95,7 @@ class ReplayRobot(Robot):
 
     def __init__(self, config: ReplayRobotConfig) -> None:
         super().__init__(config)
+        self.config = config
         store = DemoStore(config.store)
         if not 0 <= config.episode < store.n_episodes:
             raise InputError(f"episode {config.episode} outside 0..{store.n_episodes - 1} of "
@@ -157,6 +163,10 @@ class ReplayRobot(Robot):
         if not self._connected:
             raise DeviceNotConnectedError(f"{self} is not connected")
         self.sent.append(np.array([action[k] for k in self.action_keys], np.float32))
+        if self.config.sent_log:
+            line = {"observed": self.step - 1, "action": self.sent[-1].tolist()}
+            with open(self.config.sent_log, "a") as log:
+                log.write(json.dumps(line) + "\n")
         return action
 
     def disconnect(self) -> None:

@@ -76,7 +76,9 @@ def lite0_trained(tiny_store, tmp_path_factory) -> Path:
     encode_store(DemoStore(tiny_store), build_encoder("efficientnet_lite0", options), options,
                  folder / "lite0.zarr", progress=False)  # fmt: skip
     dataset = export_lerobot(tiny_store, folder / "lite0", features=folder / "lite0.zarr")
-    done = lerobot_train(dataset, folder / "run")
+    # --policy.encoder: the saved preprocessor runs Lite0 on a robot's frames (lerobot-rollout)
+    done = lerobot_train(dataset, folder / "run", "--policy.encoder=efficientnet_lite0",
+                         "--policy.encoder_image_size=64")  # fmt: skip
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     return folder / "run" / "checkpoints" / "000003" / "pretrained_model"
 
@@ -119,3 +121,60 @@ def test_deploy_runs_a_lerobot_trained_policy_through_its_own_processors(tiny_st
     with pytest.raises(InputError, match="tokens of shape"):
         build_deployment(params, "kmeans_slots", lite0_trained, other)
     assert not other.sent
+
+
+def recorded_tokens(store: DemoStore, encoder, cameras, index: int):
+    """(1, V, N, D) tokens of the store's frame `index`, as the feature store holds them."""
+    import numpy as np
+
+    return np.stack([encoder.encode(store.array(f"frames/{c}")[index][None], None)
+                     for c in cameras], axis=1)  # fmt: skip
+
+
+def test_lerobot_rollout_drives_the_plugin_policy_from_a_robots_frames(
+    tiny_store, lite0_trained, tmp_path
+):
+    """`lerobot-rollout` on the replay robot: the saved preprocessor encodes each frame with
+    Lite0, and the arm gets what the policy gives on the recorded tokens of the same frames."""
+    import json
+
+    import numpy as np
+
+    from pipeline.deploy.lerobot_runner import LeRobotRunner
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.zoo import build_encoder
+
+    store, log = DemoStore(tiny_store), tmp_path / "sent.jsonl"
+    instruction = str(store.episodes["instruction"][1])
+    command = Path(sys.executable).with_name("lerobot-rollout")
+    done = subprocess.run(
+        [str(command), f"--policy.path={lite0_trained}", "--policy.device=cpu",
+         "--robot.type=manirep_replay", f"--robot.store={tiny_store}", "--robot.episode=1",
+         f"--robot.sent_log={log}", "--fps=10", "--duration=1", f"--task={instruction}",
+         "--play_sounds=false", "--return_to_initial_position=false"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    sent = [json.loads(line) for line in log.read_text().splitlines()]
+    observed = [line["observed"] for line in sent]
+    assert len(set(observed)) >= 3 and observed == sorted(observed), observed
+    print(f"lerobot-rollout: {len(sent)} actions sent, recorded steps {observed}")
+    runner = LeRobotRunner(lite0_trained)
+    encoder = build_encoder("efficientnet_lite0", EncoderOptions(image_size=64))
+    runner.reset(1)
+    start = int(store.episodes["start"][1])
+    for line in sent:
+        index = start + line["observed"]
+        tokens = recorded_tokens(store, encoder, runner.cameras, index)
+        proprio = store.array("proprio")[index][None]
+        expected = runner.act(tokens, proprio, [instruction])[0]
+        np.testing.assert_allclose(line["action"], expected, rtol=1e-4, atol=1e-4)
+
+
+def test_a_policy_trained_on_other_tokens_refuses_the_encoder_step(lite0_trained):
+    """The saved step checks the encoder against the tokens the policy was trained on."""
+    from lerobot_policy_manirep.processor_manirep_act import EncodeImagesStep
+
+    with pytest.raises(ValueError, match=r"trained on tokens of shape \[1, 1280\]; "
+                                         r"efficientnet_lite0_dense gives"):  # fmt: skip
+        EncodeImagesStep("efficientnet_lite0_dense", 64, "", ["corner2"], [1, 1280])

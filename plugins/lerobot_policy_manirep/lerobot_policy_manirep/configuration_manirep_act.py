@@ -27,6 +27,14 @@ class ManirepActConfig(ACTConfig):
     """global | dense | slots; auto: N = 1 is global, a square N > 1 dense, any other N slots."""
     text_model: str = "all-MiniLM-L6-v2"
     """Sentence embedding model of the task strings (any Hugging Face text model)."""
+    encoder: str = ""
+    """The manirep encoder (`manirep encoders`) that made the token columns. Set, the
+    preprocessor runs it on `observation.images.<camera>` wherever a camera's tokens are missing,
+    so `lerobot-rollout` drives the policy from a robot's frames; "" reads the columns only."""
+    encoder_image_size: int = 0
+    """That encoder's input size, as at encoding (`encoders.<name>.image_size`); 0: its default."""
+    encoder_checkpoint: str = ""
+    """A slot model's checkpoint folder (data/models/slots/<name>), when `encoder` is one."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
