@@ -1,7 +1,8 @@
 """Packaged parameter profiles: `tiny` (every stage for real in minutes), `libero` (the default
 comparison on LIBERO-90), `so100` (ACT beside BAKU on the simulated SO-100 bench), `paper` (the
-study's protocol, for machines with GPUs and hub access) and `pretraining-data` (its slot
-pretraining-data ablation). The repository's params.yaml is the default."""
+study's protocol, for machines with GPUs and hub access), `pretraining-data` (its slot
+pretraining-data ablation) and `three-suites` (the default plus a LIBERO-90 and an SO-100 slice).
+The repository's params.yaml is the default."""
 
 from __future__ import annotations
 
