@@ -20,7 +20,9 @@ def tiny_libero(path) -> None:
     params["render"]["libero"] = {"tasks": [TASK], "demos_per_task": 1, "cameras": ["agentview"],
                                    "resolution": [32, 32], "horizon": 300, "chunk_frames": 16,
                                    "shard_frames": 64}  # fmt: skip
-    params["sweep"].update(suites=["libero", "metaworld"], encoders=["efficientnet_lite0"])
+    params["render"].pop("so100")  # the tiny profile's slice: not this test's
+    params["sweep"].update(suites=["libero", "metaworld"], encoders=["efficientnet_lite0"],
+                           slice={"suites": []})  # fmt: skip
     metaworld = {"conditions": ["id"], "horizon": 10}
     params["evaluate"].update(conditions=["id", "distractors-easy"], horizon=15,
                               per_suite={"metaworld": metaworld})  # fmt: skip
