@@ -6,7 +6,7 @@
 render:
   so100:
     tasks: [lift-cube, cube-in-bowl, cube-on-square]
-    demos_per_task: 10
+    demos_per_task: 30          # as the study's real bench
     cameras: [side]
     resolution: [128, 128]
     quality: fast
