@@ -178,3 +178,26 @@ def test_a_policy_trained_on_other_tokens_refuses_the_encoder_step(lite0_trained
     with pytest.raises(ValueError, match=r"trained on tokens of shape \[1, 1280\]; "
                                          r"efficientnet_lite0_dense gives"):  # fmt: skip
         EncodeImagesStep("efficientnet_lite0_dense", 64, "", ["corner2"], [1, 1280])
+
+
+def test_the_encoder_step_fills_in_missing_tokens_only(tiny_store):
+    """A robot's frames (LeRobot's float CHW, or uint8 HWC) become the camera's tokens; tokens
+    already there are kept; a camera with neither is named."""
+    import numpy as np
+    from lerobot_policy_manirep.processor_manirep_act import EncodeImagesStep
+
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.zoo import build_encoder
+
+    frame = DemoStore(tiny_store).array("frames/corner2")[0]  # (H, W, 3) uint8
+    step = EncodeImagesStep("efficientnet_lite0", 64, "", ["corner2"], [1, 1280])
+    want = build_encoder("efficientnet_lite0", EncoderOptions(image_size=64)).encode(frame[None])
+    chw = torch.from_numpy(frame).permute(2, 0, 1)[None].float() / 255.0  # (1, 3, H, W)
+    for image in (chw, frame[None]):
+        out = step.observation({"observation.images.corner2": image})
+        np.testing.assert_allclose(out["observation.features.corner2"].numpy(), want, atol=1e-4)
+    kept = torch.zeros(1, 1, 1280)
+    out = step.observation({"observation.features.corner2": kept})
+    assert out["observation.features.corner2"] is kept
+    with pytest.raises(ValueError, match=r"camera 'corner2'.*keys: \['observation.state'\]"):
+        step.observation({"observation.state": torch.zeros(1, 4)})

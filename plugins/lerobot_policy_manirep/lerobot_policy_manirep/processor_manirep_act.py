@@ -59,7 +59,8 @@ class EncodeImagesStep(ObservationProcessorStep):
             frames = as_uint8_frames(observation[image])  # (B, H, W, 3)
             streams = [stream] if len(frames) == 1 else None
             encoded = self._frozen.encode(frames, None, streams)  # (B, N, D)
-            observation[tokens] = torch.from_numpy(encoded).to(observation[image].device)
+            device = getattr(observation[image], "device", "cpu")
+            observation[tokens] = torch.from_numpy(encoded).to(device)
         return observation
 
     def reset(self) -> None:
