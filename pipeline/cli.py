@@ -174,14 +174,16 @@ def encode(
 
 def with_policy(cfg: Params, policy_type: str | None) -> Params:
     """`cfg` with `train.policy` set to `policy_type` (checked as the params file's would be), for
-    a command that trains or evaluates that one network (so `sweep.act_encoders` is left out)."""
+    a command that trains or evaluates that one network (so the act_encoders of `sweep` and of
+    `sweep.slice` are left out)."""
     if policy_type is None:
         return cfg
     from pipeline.config import TrainConfig, from_mapping, to_mapping
 
     section = {**to_mapping(cfg.train), "policy": policy_type}
     train = from_mapping(TrainConfig, section, where="--policy-type")
-    return replace(cfg, train=train, sweep=replace(cfg.sweep, act_encoders=()))
+    no_act = replace(cfg.sweep.slice, act_encoders=())
+    return replace(cfg, train=train, sweep=replace(cfg.sweep, act_encoders=(), slice=no_act))
 
 
 @app.command()
@@ -483,7 +485,7 @@ def plots_template(
 @clear_errors
 def profile(
     name: Annotated[
-        str, typer.Argument(help="A packaged profile: tiny, libero, so100, paper or pretraining-data.")
+        str, typer.Argument(help="A packaged profile: tiny, libero, so100, three-suites, paper or pretraining-data.")
     ],
     out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,

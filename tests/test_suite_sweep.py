@@ -163,6 +163,11 @@ def test_policy_type_on_the_command_line_overrides_train_policy(tmp_path):
     assert with_policy(base, None) is base
     with pytest.raises(ConfigError, match="--policy-type"):
         with_policy(base, "diffusion")
+    # the train_act_slice stage: ACT encoders of the slice too
+    sliced = params(sweep={"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
+                                     "act_encoders": ["efficientnet_lite0"]}},
+                    encoders={"efficientnet_lite0": {}})  # fmt: skip
+    assert with_policy(sliced, "act").for_suite("libero").train.policy == "act"
 
 
 def test_the_slice_fans_out_its_own_smaller_grid(tmp_path):
