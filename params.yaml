@@ -15,6 +15,18 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+  so100:                      # the simulated SO-100 bench, swept in sweep.slice (docs/so100.md)
+    tasks: [lift-cube, cube-in-bowl, cube-on-square]
+    demos_per_task: 30
+    cameras: [side]
+    resolution: [128, 128]
+    quality: light
+    segmentation: true
+    seed: 0
+    max_attempts: 10
+    horizon: 300
+    chunk_frames: 32
+    shard_frames: 512
 
 # Suites whose demos come from released recordings instead (`manirep ingest --help`); see the paper profile.
 ingest: {}
@@ -47,10 +59,10 @@ sweep:
   # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
   # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
   slice:
-    suites: []
-    encoders: []
+    suites: [so100]
+    encoders: [efficientnet_lite0, kmeans_slots]
     seeds: [0]
-    act_encoders: []
+    act_encoders: [efficientnet_lite0]
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).

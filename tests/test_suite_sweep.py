@@ -225,20 +225,18 @@ def test_act_in_a_slice_needs_baku_as_the_main_policy():
 
 
 def test_the_three_suites_profile_is_the_default_plus_its_slice(tmp_path):
-    """Everything but the slice's suites, grid and rollout settings is the default's, so the
-    profile cannot drift from params.yaml."""
+    """The profile is the default with LIBERO added to the slice (its render section and rollout
+    settings); everything else, the slice's grid included, is the default's, so the profile
+    cannot drift from params.yaml."""
     from pipeline.profiles import profile_path
     from tests.conftest import REPO
 
     default = yaml.safe_load((REPO / "params.yaml").read_text())
     three = yaml.safe_load(profile_path("three-suites").read_text())
-    slice_suites = three["sweep"]["slice"]["suites"]
-    assert slice_suites == ["libero", "so100"] and default["sweep"]["slice"]["suites"] == []
-    for params in (default, three):
-        for suite in slice_suites:
-            params["render"].pop(suite, None)
-            params["evaluate"]["per_suite"].pop(suite, None)
-        params["sweep"].pop("slice")
+    assert three["sweep"]["slice"].pop("suites") == ["libero", "so100"]
+    assert default["sweep"]["slice"].pop("suites") == ["so100"]
+    three["render"].pop("libero")
+    three["evaluate"]["per_suite"].pop("libero")
     assert three == default
     listed = set(stage_names(tmp_path, yaml.safe_load(profile_path("three-suites").read_text())))
     assert {"evaluate_slice@libero-kmeans_slots-0", "evaluate_act_slice@so100-efficientnet_lite0-0",
