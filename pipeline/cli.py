@@ -146,7 +146,8 @@ def encode(
     ] = False,
     progress: ProgressOption = True,
 ) -> None:
-    """Run one frozen encoder over a demo store into a feature store (resumes an interrupted run)."""
+    """Run one frozen encoder over a demo store into a feature store (resumes an interrupted
+    run)."""
     from pipeline.config import load_params
     from pipeline.demos.reader import DemoStore
     from pipeline.features.encode import encode_store
@@ -223,8 +224,9 @@ def train(
     result = fit_policy(cfg, encoder, seed, demos, features, out, overwrite, progress, dist)
     if not dist.main:
         return
-    typer.echo(f"{encoder} ({result['policy']}) seed {seed}: train loss {result['train_loss']:.4f}, "
-               f"val loss {result['val_loss']:.4f}, {result['samples_per_second']:.0f} samples/s")  # fmt: skip
+    typer.echo(f"{encoder} ({result['policy']}) seed {seed}: "
+               f"train loss {result['train_loss']:.4f}, val loss {result['val_loss']:.4f}, "
+               f"{result['samples_per_second']:.0f} samples/s")  # fmt: skip
     write_metrics(metrics, result)
 
 
@@ -261,7 +263,8 @@ def evaluate(
     summary = run_evaluation(cfg, encoder, seed, out, demos, policy, overwrite, progress)
     for condition, entry in summary["conditions"].items():
         lo, hi = entry["ci95"]
-        typer.echo(f"{summary['encoder']} seed {seed} {condition:26s} success {entry['success']:.2f} "
+        typer.echo(f"{summary['encoder']} seed {seed} {condition:26s} "
+                   f"success {entry['success']:.2f} "
                    f"[{lo:.2f}, {hi:.2f}] over {entry['episodes']} episodes")  # fmt: skip
     write_metrics(metrics, {k: summary[k] for k in ("encoder", "seed", "conditions", "check")})
 
@@ -446,7 +449,9 @@ def score(
     ],
     encoder: Annotated[str, typer.Option(help="The encoder of the policy that ran the rollouts.")],
     seed: Annotated[int, typer.Option(help="The policy's training seed.")] = 0,
-    suite: Annotated[str, typer.Option(help="The name the report gives this testbed.")] = "so100_real",
+    suite: Annotated[
+        str, typer.Option(help="The name the report gives this testbed.")
+    ] = "so100_real",
     out: Annotated[
         Path | None,
         typer.Option(help="Output folder [default: data/eval/<suite>/<encoder>/<seed>]."),
@@ -485,7 +490,10 @@ def plots_template(
 @clear_errors
 def profile(
     name: Annotated[
-        str, typer.Argument(help="A packaged profile: tiny, libero, so100, three-suites, paper or pretraining-data.")
+        str,
+        typer.Argument(
+            help="A packaged profile: tiny, libero, so100, three-suites, paper or pretraining-data."
+        ),
     ],
     out: Annotated[Path, typer.Option(help="Where to write it.")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option(help="Replace an existing file.")] = False,
@@ -550,9 +558,11 @@ def info(store: Annotated[Path, typer.Argument(help="A demo store.")]) -> None:
     demos = DemoStore(store)
     request = demos.request
     typer.echo(
-        f"{store}: {demos.n_episodes} episodes, {demos.n_frames} steps, schema {demos.attrs['schema']}"
+        f"{store}: {demos.n_episodes} episodes, {demos.n_frames} steps, "
+        f"schema {demos.attrs['schema']}"
     )
-    typer.echo(f"suite {request['suite']}, cameras {request['cameras']}, {request['resolution']} px, "
+    typer.echo(f"suite {request['suite']}, cameras {request['cameras']}, "
+               f"{request['resolution']} px, "
                f"quality {request['quality']}, condition {request['condition']}")  # fmt: skip
     for task in demos.tasks:
         picks = demos.episodes_of(task)

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import Generic, TypeVar
 
 from pipeline.errors import InputError, UnknownNameError
 
-T = TypeVar("T")
 
-
-class Registry(Generic[T]):
+class Registry[T]:
     """A named collection of factories or objects of one role (encoders, suites, conditions...)."""
 
     def __init__(self, what: str) -> None:

@@ -131,7 +131,9 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'encode@metaworld-efficientnet_lite0'" in fourth
     assert "Running stage 'render@metaworld'" not in fourth, "an encoder option must not rerender"
     assert "Running stage 'train@metaworld-efficientnet_lite0-0'" in fourth
-    assert "Running stage 'train_blind@metaworld-0'" not in fourth, "an encoder option must not retrain blind"
+    assert "Running stage 'train_blind@metaworld-0'" not in fourth, (
+        "an encoder option must not retrain blind"
+    )
     assert "Running stage 'pretrain@dinosaur'" not in fourth
     assert "Running stage 'train@metaworld-dinosaur-0'" not in fourth, (
         "another encoder's chain must not rerun"
@@ -149,10 +151,13 @@ def check_scaled_out_repro(repo: Path, dvc: list[str], params: dict) -> None:
     scaled["train"].update(launcher="torchrun", nproc=2, threads=1)
     (repo / "params.yaml").write_text(yaml.safe_dump(scaled))
     fifth = run(dvc + ["repro"], repo)
-    for stage in ("encode@metaworld-efficientnet_lite0", "train@metaworld-efficientnet_lite0-0", "train_blind@metaworld-0",
-                  "evaluate@metaworld-efficientnet_lite0-0", "evaluate@metaworld-dinosaur-0", "report"):  # fmt: skip
+    for stage in ("encode@metaworld-efficientnet_lite0", "train@metaworld-efficientnet_lite0-0",
+                  "train_blind@metaworld-0", "evaluate@metaworld-efficientnet_lite0-0",
+                  "evaluate@metaworld-dinosaur-0", "report"):  # fmt: skip
         assert f"Running stage '{stage}'" in fifth
-    train = json.loads((repo / "data/metrics/train/metaworld/efficientnet_lite0/0.json").read_text())
+    train = json.loads(
+        (repo / "data/metrics/train/metaworld/efficientnet_lite0/0.json").read_text()
+    )
     assert train["processes"] == 2
     episodes = repo / "data/eval/metaworld/dinosaur/0/episodes.parquet"
     assert episodes.is_file() and not list(episodes.parent.parent.glob(".0.partial-*"))
@@ -172,8 +177,8 @@ def check_queued_sweep(repo: Path, dvc: list[str]) -> None:
     """Two experiments queued with `-S` overrides run two at a time (`dvc queue start -j 2`),
     each in its own workspace from the shared cache: only the stages the override touches."""
     for horizon in (8, 12):
-        run(dvc + ["exp", "run", "--queue", "-S", f"evaluate.horizon={horizon}", "-n", f"eval-{horizon}"],
-            repo)  # fmt: skip
+        run(dvc + ["exp", "run", "--queue", "-S", f"evaluate.horizon={horizon}",
+                   "-n", f"eval-{horizon}"], repo)  # fmt: skip
     # The workers are forked children of `dvc queue start` that keep its stdout and stderr
     # open until the queue is drained, so its output goes to a file rather than a pipe.
     log = repo.parent / "queue-start.log"
@@ -195,7 +200,8 @@ def check_queued_sweep(repo: Path, dvc: list[str]) -> None:
     assert status.count("Success") == 2, status
     logs = run(dvc + ["queue", "logs", "eval-8"], repo)
     assert (
-        "Running stage 'evaluate@metaworld-efficientnet_lite0-0'" in logs and "Running stage 'report'" in logs
+        "Running stage 'evaluate@metaworld-efficientnet_lite0-0'" in logs
+        and "Running stage 'report'" in logs
     )
     assert "Running stage 'train@" not in logs and "Running stage 'render@" not in logs
     shown = json.loads(run(dvc + ["exp", "show", "--json"], repo))
@@ -212,4 +218,6 @@ def check_stage_deps(repo: Path, trace: Path) -> None:
     # The check fails when a module a stage really imports is dropped from its deps.
     train = stages["train@metaworld-efficientnet_lite0-0"]
     train["deps"] = [d for d in train["deps"] if d != "pipeline/storage.py"]
-    assert "pipeline/storage.py" in missing_deps(runs, stages)["train@metaworld-efficientnet_lite0-0"]
+    assert (
+        "pipeline/storage.py" in missing_deps(runs, stages)["train@metaworld-efficientnet_lite0-0"]
+    )

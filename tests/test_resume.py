@@ -50,9 +50,9 @@ PARAMS = {
     },
     "pretrain": {
         "dinosaur": {
-            "model": "dinosaur", "suite": "metaworld", "image_size": 64, "n_slots": 4, "target_norm": "patch",
-            "slot_dim": 32, "feature_dim": 32, "decoder_hidden": 32, "steps": 150,
-            "batch_size": 4, "warmup_steps": 1, "eval_frames": 8, "log_every": 5,
+            "model": "dinosaur", "suite": "metaworld", "image_size": 64, "n_slots": 4,
+            "target_norm": "patch", "slot_dim": 32, "feature_dim": 32, "decoder_hidden": 32,
+            "steps": 150, "batch_size": 4, "warmup_steps": 1, "eval_frames": 8, "log_every": 5,
             "score_every": 10, "checkpoint_every": 20, "crop_views": 1, "threads": 1,
         }
     },

@@ -124,9 +124,10 @@ def test_act_encoders_add_act_stages_beside_bakus(tmp_path):
 
 
 @pytest.mark.parametrize("sweep,train,match", [
-    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["resnet50"]}, {}, "act_encoders must be"),
-    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["efficientnet_lite0"]}, {"policy": "act"},
-     "train.policy must be baku"),
+    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["resnet50"]}, {},
+     "act_encoders must be"),
+    ({"encoders": ["efficientnet_lite0"], "act_encoders": ["efficientnet_lite0"]},
+     {"policy": "act"}, "train.policy must be baku"),
 ])  # fmt: skip
 def test_act_encoders_are_checked(sweep, train, match):
     with pytest.raises(ConfigError, match=match):
@@ -157,7 +158,8 @@ def test_policy_type_on_the_command_line_overrides_train_policy(tmp_path):
     """The train_act stage's `--policy-type act` with `sweep.act_encoders` set in params.yaml."""
     from pipeline.cli import with_policy
 
-    base = params(sweep={"encoders": ["efficientnet_lite0"], "act_encoders": ["efficientnet_lite0"]},
+    base = params(sweep={"encoders": ["efficientnet_lite0"],
+                         "act_encoders": ["efficientnet_lite0"]},
                   encoders={"efficientnet_lite0": {}})  # fmt: skip
     assert with_policy(base, "act").train.policy == "act"
     assert with_policy(base, None) is base

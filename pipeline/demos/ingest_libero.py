@@ -111,7 +111,9 @@ def open_demos(path: Path) -> Any:
     try:
         handle = h5py.File(path, "r")
     except OSError as error:
-        raise InputError(f"{path} is not a readable HDF5 file (truncated or damaged?): {error}")
+        raise InputError(
+            f"{path} is not a readable HDF5 file (truncated or damaged?): {error}"
+        ) from error
     if "data" not in handle or not isinstance(handle["data"], h5py.Group):
         keys = list(handle.keys())
         handle.close()

@@ -20,7 +20,8 @@ def _cell(store: DemoStore, index: int) -> np.ndarray:
 
 
 def contact_sheet(store: DemoStore, task: str, episodes: int = 4, steps: int = 8) -> Image.Image:
-    """A grid of `episodes` rows x `steps` columns of frames of `task`, labelled with step numbers."""
+    """A grid of `episodes` rows x `steps` columns of frames of `task`, labelled with step
+    numbers."""
     chosen = store.episodes_of(task)[:episodes]
     rows = []
     for episode in chosen:

@@ -120,11 +120,12 @@ class StoreWriter:
             values = np.asarray(arrays[spec.name], dtype=spec.dtype)
             if values.shape != (length, *spec.frame_shape):
                 raise InputError(
-                    f"array {spec.name}: shape {values.shape}, expected {(length, *spec.frame_shape)}"
+                    f"array {spec.name}: shape {values.shape}, "
+                    f"expected {(length, *spec.frame_shape)}"
                 )
             ordered.append(values)
         start = self.frames
-        for spec, values in zip(self.specs, ordered):
+        for spec, values in zip(self.specs, ordered, strict=True):
             storage.append(self.group[spec.name], values)
         digest = storage.digest_arrays(ordered)
         full = {

@@ -19,7 +19,8 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 @dataclass(frozen=True)
 class Preprocess:
-    """uint8 (B, H, W, 3) -> float (B, 3, S, S): shorter side to `resize`, crop `crop`, normalise."""
+    """uint8 (B, H, W, 3) -> float (B, 3, S, S): shorter side to `resize`, crop `crop`,
+    normalise."""
 
     resize: int
     crop: int

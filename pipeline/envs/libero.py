@@ -20,6 +20,8 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
+from pipeline.envs.libero_experts import EXPERT_TASKS, make_expert
+from pipeline.envs.libero_tabletop import LIBERO_TABLETOP
 from pipeline.envs.libero_tasks import (
     CAMERAS,
     SPLITS,
@@ -30,8 +32,6 @@ from pipeline.envs.libero_tasks import (
     init_states,
     libero_tasks,
 )
-from pipeline.envs.libero_experts import EXPERT_TASKS, make_expert
-from pipeline.envs.libero_tabletop import LIBERO_TABLETOP
 from pipeline.envs.mesh_lod import lighten
 from pipeline.envs.render import DECIMATED, CameraRig, apply_quality
 from pipeline.envs.tabletop import top_level_roots

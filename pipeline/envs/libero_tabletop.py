@@ -4,7 +4,8 @@ Each scene has one table, a top-level body whose name ends in 'table' (`table`,
 `living_room_table`, `study_table`); the robot stands at its -x edge facing +x, so the robot's
 right is -y. The layout after reset: the hand, then the objects of interest of the BDDL problem
 (the path a policy's hand takes), the origins of every BDDL object and fixture, and the
-footprints of their collision geoms; distractors go on the part of the table top the agentview camera frames.
+footprints of their collision geoms; distractors go on the part of the table top the agentview
+camera frames.
 """
 
 from __future__ import annotations

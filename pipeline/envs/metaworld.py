@@ -16,6 +16,8 @@ import mujoco
 import numpy as np
 
 from pipeline.envs.base import SUITES, RenderSettings, Step, Suite, require_known
+from pipeline.envs.mesh_lod import lighten
+from pipeline.envs.metaworld_tabletop import METAWORLD_TABLETOP
 from pipeline.envs.metaworld_tasks import (
     CAMERAS,
     INSTRUCTIONS,
@@ -24,8 +26,6 @@ from pipeline.envs.metaworld_tasks import (
     TABLE_BODIES,
     canonical_task,
 )
-from pipeline.envs.mesh_lod import lighten
-from pipeline.envs.metaworld_tabletop import METAWORLD_TABLETOP
 from pipeline.envs.render import DECIMATED, CameraRig, apply_quality
 from pipeline.errors import InputError
 

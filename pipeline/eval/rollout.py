@@ -177,7 +177,8 @@ class Running:
 
     def episode(self, condition: str) -> Episode:
         return Episode(self.job.task, self.job.index, self.job.seed, condition, self.value,
-                       bool(self.obs.success), self.steps, time.perf_counter() - self.started)  # fmt: skip
+                       bool(self.obs.success), self.steps,
+                       time.perf_counter() - self.started)  # fmt: skip
 
 
 def start_jobs(
@@ -215,7 +216,7 @@ def step_running(
     order); returns the slots whose episode just ended (success or horizon). Without
     `sees_frames` only filmed envs render."""
     live = sorted(running)
-    for slot, action in zip(live, actions):
+    for slot, action in zip(live, actions, strict=True):
         render = sees_frames or running[slot].frames is not None
         hosts[slot].send("step", action, render)
     ended = []

@@ -131,8 +131,8 @@ def encode_store(
     writer = StoreWriter(out, SCHEMA, arrays, request, 256, 2048, overwrite, EPISODE_COLUMNS)
     done = {row["episode"] for row in writer.rows}
     frames_before, encoded, started = writer.frames, 0, time.perf_counter()
-    bar = tqdm(total=demos.n_frames, initial=frames_before, unit="frame", desc=f"encode {encoder.name}",
-               disable=not progress)  # fmt: skip
+    bar = tqdm(total=demos.n_frames, initial=frames_before, unit="frame",
+               desc=f"encode {encoder.name}", disable=not progress)  # fmt: skip
     pending = [e for e in range(demos.n_episodes) if e not in done]
     episodes_by = episodes_by or local_episodes(demos, encoder, batch_size)
     for episode, arrays_of in zip(pending, episodes_by(pending), strict=True):
@@ -146,7 +146,8 @@ def encode_store(
     bar.close()
     seconds = time.perf_counter() - started
     writer.finish({"source_path": str(demos.path), "arrays": [s.name for s in arrays],
-                   "tasks": list(demos.tasks), "instructions": demos.attrs.get("instructions", {})})  # fmt: skip
+                   "tasks": list(demos.tasks),
+                   "instructions": demos.attrs.get("instructions", {})})  # fmt: skip
     return EncodeSummary(len(writer.rows), encoded, writer.frames - frames_before, seconds)
 
 

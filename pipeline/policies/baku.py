@@ -134,6 +134,7 @@ class BakuPolicy(nn.Module):
         return out.view(*out.shape[:2], self.cfg.chunk, self.cfg.action_dim)
 
     def loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Masked MSE of every step's chunk (divided by the whole batch's `valid_count` if given)."""
+        """Masked MSE of every step's chunk (divided by the whole batch's `valid_count` if
+        given)."""
         pred = self(batch.get("tokens"), batch["proprio"], batch["task"])
         return masked_mse(pred, batch["target"], batch["valid"], batch.get("valid_count"))

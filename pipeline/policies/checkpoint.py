@@ -91,7 +91,8 @@ def load_checkpoint(path: str | Path) -> PolicyBundle:
     """Read a checkpoint folder written by `save_checkpoint`."""
     path = Path(path)
     if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
-        raise MissingInputError(f"{path} is not a policy checkpoint (no config.json / model.safetensors); "
+        raise MissingInputError(f"{path} is not a policy checkpoint "
+                                "(no config.json / model.safetensors); "
                                 "run the train stage")  # fmt: skip
     config = json.loads((path / "config.json").read_text())
     if config.get("schema") != CHECKPOINT_SCHEMA:
@@ -110,4 +111,5 @@ def load_checkpoint(path: str | Path) -> PolicyBundle:
         return Normalizer(tensors[f"norm.{name}.mean"].numpy(), tensors[f"norm.{name}.std"].numpy())
 
     return PolicyBundle(model, norm("proprio"), norm("action"), config["instructions"],
-                        tensors["task_embeddings"].numpy(), config["encoder"], config["meta"])  # fmt: skip
+                        tensors["task_embeddings"].numpy(), config["encoder"],
+                        config["meta"])  # fmt: skip

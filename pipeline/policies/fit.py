@@ -58,15 +58,19 @@ def fit_policy(
     store = DemoStore(demos or Path("data/demos") / t.suite)
     feature_store = None
     if encoder != BLIND:
-        feature_store = FeatureStore(features or Path("data/features") / t.suite / f"{encoder}.zarr",
-                                     expect_encoder={"name": family}, expect_source=store.fingerprint)  # fmt: skip
+        feature_store = FeatureStore(
+            features or Path("data/features") / t.suite / f"{encoder}.zarr",
+            expect_encoder={"name": family},
+            expect_source=store.fingerprint,
+        )
     data = load_policy_data(store, feature_store)
     out = out or policy_dir(t.suite, encoder, seed, t.policy)
     if overwrite and out.exists() and dist.main:
         shutil.rmtree(out)
     dist.barrier()
-    encoder_attrs = {} if feature_store is None else {k: feature_store.encoder[k] for k in
-                                                     ("name", "kind", "token_shape", "weights_sha256")}  # fmt: skip
+    encoder_attrs = {} if feature_store is None else {
+        k: feature_store.encoder[k] for k in ("name", "kind", "token_shape", "weights_sha256")
+    }  # fmt: skip
     kind = BLIND if feature_store is None else feature_store.kind
     tokens, dim = (0, 0) if feature_store is None else feature_store.token_shape
     embeddings = embed_instructions(data.instructions, t.text_model)

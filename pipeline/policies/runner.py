@@ -5,7 +5,8 @@ step t averages every prediction made for t by the chunks of steps t-C+1 .. t, w
 exp(-k i) with i = 0 for the oldest (the temporal aggregation of ACT and BAKU; k is the policy's
 `ensemble_coeff`). Without it, a chunk's first `replan_every` actions run open loop before the
 next call (BAKU: 1, a call every step; ACT: its `n_action_steps`).
-Shape legend: B environments, E of them acting now, H history, V views, N tokens, D dim, P proprio, C chunk, A action.
+Shape legend: B environments, E of them acting now, H history, V views, N tokens, D dim,
+P proprio, C chunk, A action.
 """
 
 from __future__ import annotations

@@ -85,15 +85,21 @@ def train_policy(
     torch.manual_seed(seed)
     train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, seed)
     frames = np.concatenate(
-        [np.arange(s, s + n) for s, n in zip(data.starts[train_eps], data.lengths[train_eps])]
+        [
+            np.arange(s, s + n)
+            for s, n in zip(data.starts[train_eps], data.lengths[train_eps], strict=True)
+        ]
     )
     proprio_norm, action_norm = (
         Normalizer.fit(data.proprio[frames]),
         Normalizer.fit(data.actions[frames]),
     )
-    make = lambda eps: BatchSampler(
-        data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings
-    )  # noqa: E731
+
+    def make(eps: np.ndarray) -> BatchSampler:
+        return BatchSampler(
+            data, eps, arch.history, arch.chunk, proprio_norm, action_norm, task_embeddings
+        )
+
     train_set, val_set = make(train_eps), make(val_eps)
     model = policy_for(arch)
     if data.tokens is not None:
@@ -105,9 +111,11 @@ def train_policy(
     request = digest_json(
         {"arch": arch.as_dict(), "settings": settings_and_seed, "encoder": encoder}
     )
-    bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings, encoder,
+    bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings,
+                          encoder,
                           {"request": request, "train_episodes": train_eps.tolist(),
-                           "val_episodes": val_eps.tolist(), "cameras": list(data.cameras)})  # fmt: skip
+                           "val_episodes": val_eps.tolist(),
+                           "cameras": list(data.cameras)})  # fmt: skip
     if (out / "policy").exists():
         raise OutputExistsError(f"{out / 'policy'} already exists; pass --overwrite to replace it")
     if dist.main:
@@ -168,7 +176,8 @@ def train_policy(
     val = [r["val_loss"] for r in log if r["val_loss"] != ""]
     return {"steps": step, "train_loss": float(np.mean([r["train_loss"] for r in log[-50:]])),
             "val_loss": float(val[-1]) if val else float("nan"),
-            "samples_per_second": settings.batch_size * max(1, len(log)) / max(wait + compute, 1e-9),
+            "samples_per_second":
+                settings.batch_size * max(1, len(log)) / max(wait + compute, 1e-9),
             "data_wait_share": wait / max(wait + compute, 1e-9),
             "train_episodes": len(train_eps), "val_episodes": len(val_eps)}  # fmt: skip
 

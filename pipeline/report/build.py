@@ -157,7 +157,8 @@ def _suite_section(
     )
     charts += policy_charts
     md = ["", f"## {general_title}", "", markdown(general, columns), "", f"## {heading}", "",
-          *paired_md, "", *policy_md, f"## {tasks_title}", "", markdown(tasks, task_names), ""]  # fmt: skip
+          *paired_md, "", *policy_md, f"## {tasks_title}", "", markdown(tasks, task_names),
+          ""]  # fmt: skip
     body = [
         f"<h2>{html.escape(general_title)}</h2>",
         _md_to_html_table(markdown(general, columns)),
@@ -265,8 +266,13 @@ def build_report(
         + [f'<li><a href="{html.escape(str(v))}">{html.escape(v.name)}</a></li>' for v in videos]
         + ["</ul>"]
     )
-    style = "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}"
-    (out / "report.html").write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-                                     f"<style>{style}</style></head><body>{''.join(body)}</body></html>")  # fmt: skip
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}"
+    )
+    (out / "report.html").write_text(f"<!doctype html><html><head><meta charset='utf-8'>"
+                                     f"<title>{html.escape(title)}</title>"
+                                     f"<style>{style}</style></head>"
+                                     f"<body>{''.join(body)}</body></html>")  # fmt: skip
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics

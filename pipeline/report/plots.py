@@ -100,7 +100,9 @@ def difference_chart(
         ax.set_xlabel("Δ success", fontsize=8)
     axes[0][0].set_yticks(y, encoders, fontsize=8)
     axes[0][0].invert_yaxis()
-    title = f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
+    title = (
+        f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
+    )
     # wrapped to the figure's width (about 13 characters an inch at 9 pt): one column is narrow
     fig.suptitle(textwrap.fill(title, width=int(13 * fig.get_figwidth())), fontsize=9)
     return _save(fig, out)

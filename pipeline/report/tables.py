@@ -57,7 +57,8 @@ def generalization_table(
     for encoder, runs in summaries.items():
         per_seed = [seed_scores(s) for s in runs]
         table[encoder] = {
-            column: (float(np.mean([s[column] for s in per_seed])), float(np.std([s[column] for s in per_seed])))
+            column: (float(np.mean([s[column] for s in per_seed])),
+                     float(np.std([s[column] for s in per_seed])))
             for column in COLUMNS if all(column in s for s in per_seed)
         }  # fmt: skip
     return table

@@ -137,11 +137,17 @@ class SlotArch:
                 f"{self.sim_temperature}, {self.featrec_weight}, {self.sim_weight}"
             )
         if self.first_iters < 0:
-            raise InputError(f"first_iters must be >= 0 (0: iters on every frame), got {self.first_iters}")
+            raise InputError(
+                f"first_iters must be >= 0 (0: iters on every frame), got {self.first_iters}"
+            )
         if not -1.0 <= self.sim_threshold <= 1.0:
-            raise InputError(f"sim_threshold is a cosine similarity in [-1, 1], got {self.sim_threshold}")
+            raise InputError(
+                f"sim_threshold is a cosine similarity in [-1, 1], got {self.sim_threshold}"
+            )
         if self.renderer_hidden < 0:
-            raise InputError(f"renderer_hidden must be >= 0 (0: decoder_hidden), got {self.renderer_hidden}")
+            raise InputError(
+                f"renderer_hidden must be >= 0 (0: decoder_hidden), got {self.renderer_hidden}"
+            )
         if self.sim_target not in ("features", "keys"):
             raise InputError(f"sim_target must be 'features' or 'keys', got {self.sim_target!r}")
         video_only = {"first_iters": self.first_iters != 0, "mixer_norms": self.mixer_norms,
@@ -352,10 +358,12 @@ class PretrainConfig(SlotArch):
                              "its slots at random already (use init: learned)")  # fmt: skip
         if self.init == "kmeans" and self.model != "dinosaur":
             raise InputError(f"init: kmeans is for model: dinosaur, got model: {self.model} "
-                             "(the streamed VIDEOSAUR encoder starts from learned queries)")  # fmt: skip
+                             "(the streamed VIDEOSAUR encoder starts from "
+                             "learned queries)")  # fmt: skip
         if self.init == "kmeans" and self.feature_dim != self.slot_dim:
             raise InputError(f"init: kmeans makes slots from projected patches: feature_dim "
-                             f"({self.feature_dim}) must equal slot_dim ({self.slot_dim})")  # fmt: skip
+                             f"({self.feature_dim}) must equal "
+                             f"slot_dim ({self.slot_dim})")  # fmt: skip
         if self.warmup_steps >= self.steps:
             raise InputError(
                 f"warmup_steps ({self.warmup_steps}) must be below steps ({self.steps})"

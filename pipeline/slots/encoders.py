@@ -128,7 +128,8 @@ class SlotEncoder:
 
 
 def pool(features: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
-    """(B, N, D) features, (B, K, N) non-negative masks -> (B, K, D) mask-weighted means (0 if empty)."""
+    """(B, N, D) features, (B, K, N) non-negative masks -> (B, K, D) mask-weighted means (0 if
+    empty)."""
     mass = masks.sum(-1, keepdim=True)
     return torch.einsum("bkn,bnd->bkd", masks, features) / mass.clamp_min(1e-6)
 
@@ -332,7 +333,7 @@ def kmeans_slots(options: EncoderOptions) -> KMeansSlots:
 
 @ENCODERS.register("oracle_slots")
 def oracle_slots(options: EncoderOptions) -> OracleSlots:
-    """Slots: Lite0 features pooled in ground-truth masks (robot, table, objects; needs segmentation)."""
+    """Slots: Lite0 features pooled in ground-truth masks (robot, table, objects; needs segmentation)."""  # noqa: E501
     return OracleSlots(
         _lite0(options), int(options.extra.get("slots", DEFAULT_SLOTS)), _geometry(options)
     )
@@ -409,7 +410,7 @@ def dinosaur(options: EncoderOptions) -> LearnedSlots:
 
 @ENCODERS.register("videosaur")
 def videosaur(options: EncoderOptions) -> LearnedSlots:
-    """Slots: our VIDEOSAUR* (checkpoint of `manirep pretrain`), stateful across the frames of an episode."""
+    """Slots: our VIDEOSAUR* (checkpoint of `manirep pretrain`), stateful across the frames of an episode."""  # noqa: E501
     return _ours("videosaur", True, options)
 
 
@@ -473,7 +474,7 @@ def dinosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
 
 @ENCODERS.register("videosaur_dinov2")
 def videosaur_dinov2(options: EncoderOptions) -> LearnedSlots:
-    """Slots: the released VIDEOSAUR (YT-VIS) over DINOv2 ViT-B/14, stateful (extra.checkpoint: the .ckpt)."""
+    """Slots: the released VIDEOSAUR (YT-VIS) over DINOv2 ViT-B/14, stateful (extra.checkpoint: the .ckpt)."""  # noqa: E501
     return _released("videosaur_dinov2", True, options)
 
 

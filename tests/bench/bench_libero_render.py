@@ -55,7 +55,8 @@ def main() -> None:
             ms[quality] = frame
             row.append(picture)
             print(f"{task:<48} {quality:<9} {frame:7.1f} ms/frame (2 cameras)  "
-                  f"physics {step:5.1f} ms/step  {vertices:>9,} mesh vertices", flush=True)  # fmt: skip
+                  f"physics {step:5.1f} ms/step  {vertices:>9,} mesh vertices",
+                  flush=True)  # fmt: skip
         print(f"{task:<48} default / fast = {ms['default'] / ms['fast']:.1f}x", flush=True)
         rows.append(np.concatenate(row, axis=1))
     if args.picture:

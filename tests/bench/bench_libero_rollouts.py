@@ -19,7 +19,8 @@ import time
 import numpy as np
 import torch
 
-TASKS = {"KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet": "close the top drawer of the cabinet",
+TASKS = {"KITCHEN_SCENE10_close_the_top_drawer_of_the_cabinet":
+             "close the top drawer of the cabinet",
          "KITCHEN_SCENE3_turn_on_the_stove": "turn on the stove"}  # fmt: skip
 CAMERA = "agentview"
 

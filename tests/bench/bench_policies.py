@@ -59,7 +59,8 @@ def default_size(kind: str) -> dict[str, BakuConfig | ActConfig]:
     train = load_params(REPO / "params.yaml").train
     n, d = KINDS[kind]
     return {"baku": from_fields(BakuConfig, train, kind=kind, tokens=n, token_dim=d, **SHAPES),
-            "act": from_fields(ActConfig, train.act, kind=kind, tokens=n, token_dim=d, **SHAPES)}  # fmt: skip
+            "act": from_fields(ActConfig, train.act, kind=kind, tokens=n, token_dim=d,
+                               **SHAPES)}  # fmt: skip
 
 
 @pytest.mark.bench
@@ -72,7 +73,9 @@ def test_each_policy_trains_at_the_default_size(kind):
         torch.manual_seed(0)
         model, batch = policy_for(cfg), batch_for(cfg)
         speed[name] = statistics.median(samples_per_second(model, batch) for _ in range(RUNS))
-    sizes = {name: sum(p.numel() for p in policy_for(c).parameters()) for name, c in configs.items()}
+    sizes = {
+        name: sum(p.numel() for p in policy_for(c).parameters()) for name, c in configs.items()
+    }
     print(f"\n{kind}: " + ", ".join(
         f"{name} {speed[name]:.0f} samples/s ({sizes[name] / 1e6:.1f} M parameters, "
         f"{speed[name] / speed['baku']:.2f}x BAKU)" for name in speed))  # fmt: skip

@@ -21,8 +21,8 @@ import torch
 from pipeline.encoders.base import EncoderOptions
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.metaworld import MetaWorldEnv
-from pipeline.eval.rollout import Job, PolicyActor, run_rollouts
 from pipeline.envs.scenes import SceneSpec
+from pipeline.eval.rollout import Job, PolicyActor, run_rollouts
 from pipeline.eval.workers import start_hosts
 from pipeline.policies.baku import BakuConfig, BakuPolicy
 from pipeline.policies.checkpoint import PolicyBundle

@@ -75,10 +75,12 @@ def test_ray_encode_two_workers_vs_one(demos):
     one_s, one = timed(lambda: encode_with(demos, 1))
     two_s, two = timed(lambda: encode_with(demos, 2))
     frames = len(local)
-    print(f"\nencode {ENCODER}, {frames} frames at 128 px, 1 thread per worker, median of {REPEATS}:"
+    print(f"\nencode {ENCODER}, {frames} frames at 128 px, 1 thread per worker, "
+          f"median of {REPEATS}:"
           f"\n  local {frames / local_s:.1f} frames/s, ray x1 {frames / one_s:.1f}, "
           f"ray x2 {frames / two_s:.1f}; ray 2 vs 1 workers: {one_s / two_s:.2f}x; "
-          f"stores equal to local: {np.array_equal(one, local) and np.array_equal(two, local)}")  # fmt: skip
+          f"stores equal to local: "
+          f"{np.array_equal(one, local) and np.array_equal(two, local)}")  # fmt: skip
     assert np.array_equal(two, local)
 
 
@@ -148,7 +150,8 @@ def test_torchrun_train_two_processes_vs_one(demos):
         a = load_file(str(Path(tmp) / "policy-1" / "policy" / "model.safetensors"))
         b = load_file(str(Path(tmp) / "policy-2" / "policy" / "model.safetensors"))
         worst = max(float(np.abs(a[k] - b[k]).max()) for k in a)
-    print(f"\ntrain (dense tokens, the default profile's policy, batch 32, 40 steps, 1 thread each), median of {REPEATS}:"
+    print(f"\ntrain (dense tokens, the default profile's policy, batch 32, 40 steps, "
+          f"1 thread each), median of {REPEATS}:"
           f"\n  python x1 {one['samples_per_second']:.0f} samples/s, torchrun x2 "
           f"{two['samples_per_second']:.0f}; 2 vs 1 processes: "
           f"{two['samples_per_second'] / one['samples_per_second']:.2f}x steady, "

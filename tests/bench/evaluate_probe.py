@@ -70,7 +70,10 @@ class MixedActor:
 
     def act(self, observations, instructions, *envs):
         actions = self.inner.act(observations, instructions, *envs)
-        return [None if text in self.expert_texts else a for a, text in zip(actions, instructions)]
+        return [
+            None if text in self.expert_texts else a
+            for a, text in zip(actions, instructions, strict=True)
+        ]
 
 
 def jobs(per_task: int):
@@ -127,7 +130,7 @@ def bare(per_task: int, envs: int, horizon: int) -> dict:
             if (k, job.task) not in built:
                 built[(k, job.task)] = MetaWorldEnv(job.task, settings)
         envs_now = [built[(k, job.task)] for k, job in enumerate(batch)]
-        states = [env.reset(j.seed) for env, j in zip(envs_now, batch)]
+        states = [env.reset(j.seed) for env, j in zip(envs_now, batch, strict=True)]
         runner.reset(len(batch))
         live = list(range(len(batch)))
         for _ in range(horizon):

@@ -58,8 +58,8 @@ def write_demo_file(path, episodes: int = 2, steps: int = 30) -> list[np.ndarray
                 gripper = env.raw.robots[0].gripper
                 gripper.current_action = np.zeros(gripper.dof)  # a recording starts after a reset
                 nq, nv = env.raw.manirep_base_dofs
-                flat = lambda: np.concatenate([[env.data.time], env.data.qpos[:nq],  # noqa: E731
-                                               env.data.qvel[:nv]])  # fmt: skip
+                flat = lambda nq=nq, nv=nv: np.concatenate(  # noqa: E731
+                    [[env.data.time], env.data.qpos[:nq], env.data.qvel[:nv]])  # fmt: skip
                 states, actions = [], []
                 for _ in range(steps):
                     action = env.expert_action(state)

@@ -55,9 +55,11 @@ def train_run(tmp: Path, tiny_store: Path, features: Path, **launch: object) -> 
     folder = tmp / ("ddp" if launch else "one")
     folder.mkdir()
     params = params_file(folder, train={**TRAIN, **launch})
-    done = manirep("train", "--encoder", ENCODER, "--params", str(params), "--demos", str(tiny_store),
+    done = manirep("train", "--encoder", ENCODER, "--params", str(params),
+                   "--demos", str(tiny_store),
                    "--features", str(features), "--out", str(folder / "policy"),
-                   "--metrics", str(folder / "metrics.json"), "--no-progress", cwd=Path.cwd())  # fmt: skip
+                   "--metrics", str(folder / "metrics.json"), "--no-progress",
+                   cwd=Path.cwd())  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     return folder
 
@@ -77,8 +79,8 @@ def test_train_with_two_gloo_processes_matches_one(tiny_store, features, tmp_pat
     # the same global batch, split in two and the gradients averaged: only the order of sums differs
     worst = max(float(np.abs(a[k] - b[k]).max()) for k in a)
     assert worst < 1e-4, worst
-    np.testing.assert_allclose(losses(two / "policy" / "log.csv"), losses(one / "policy" / "log.csv"),
-                               rtol=1e-4)  # fmt: skip
+    np.testing.assert_allclose(losses(two / "policy" / "log.csv"),
+                               losses(one / "policy" / "log.csv"), rtol=1e-4)  # fmt: skip
     assert '"processes": 2' in (two / "metrics.json").read_text()
     assert not list((two / "policy").parent.glob(".policy.resume*"))  # rank 0 cleaned up
 

@@ -242,7 +242,9 @@ def test_videosaur_loss_weighs_both_terms():
 
 def test_renderer_width_is_its_own_and_the_allocator_keeps_decoder_hidden():
     net = build_model(small("videosaur", renderer_hidden=48), D, N)
-    widths = [m.out_features for m in net.decoder.renderer.modules() if isinstance(m, torch.nn.Linear)]
+    widths = [
+        m.out_features for m in net.decoder.renderer.modules() if isinstance(m, torch.nn.Linear)
+    ]
     assert widths == [48, 48, 48] and net.decoder.output_transform.in_features == 48
     assert net.decoder.allocator.blocks[0].linear1.out_features == 32  # decoder_hidden
 
@@ -252,7 +254,9 @@ def test_mixer_norms_normalise_memory_queries_and_keys_only():
     plain = build_model(small("videosaur"), D, N)
     normed = build_model(small("videosaur", mixer_norms=True), D, N)
     extra = set(normed.state_dict()) - set(plain.state_dict())
-    assert extra == {f"decoder.norm_{n}.{p}" for n in ("memory", "q", "k") for p in ("weight", "bias")}
+    assert extra == {
+        f"decoder.norm_{n}.{p}" for n in ("memory", "q", "k") for p in ("weight", "bias")
+    }
     normed.load_state_dict({**plain.state_dict(), **{k: normed.state_dict()[k] for k in extra}})
     slots = torch.randn(2, K, S)
     with torch.no_grad():

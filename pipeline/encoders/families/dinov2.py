@@ -33,7 +33,9 @@ def dinov2_vitb14(options: EncoderOptions, size: int = SIZE) -> tuple[nn.Module,
     import timm
 
     if size % 14:
-        raise InputError(f"DINOv2 ViT-B/14 needs an image size that is a multiple of 14, got {size}")
+        raise InputError(
+            f"DINOv2 ViT-B/14 needs an image size that is a multiple of 14, got {size}"
+        )
     if options.random_init:
         return timm.create_model(
             "vit_base_patch14_dinov2", pretrained=False, img_size=size

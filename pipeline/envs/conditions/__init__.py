@@ -58,7 +58,8 @@ def make_env(
     value = condition.draw(pool, seed)
     tabletop = SUITES.get(suite).tabletop
     env = SUITES.get(suite).make(task, settings, scene_edit=condition.scene_edit(value, tabletop),
-                                 on_reset=condition.on_reset(value, tabletop), episodes=episodes)  # fmt: skip
+                                 on_reset=condition.on_reset(value, tabletop),
+                                 episodes=episodes)  # fmt: skip
     return env, value
 
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import json
 import zlib
-from dataclasses import asdict, is_dataclass
 from collections.abc import Callable
+from dataclasses import asdict, is_dataclass
 from typing import Any, Literal, Protocol
 
 import mujoco

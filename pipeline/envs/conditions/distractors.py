@@ -19,8 +19,15 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from pipeline.envs.conditions.base import PoolName, condition_rng, draw_rng, pick, uniform
-from pipeline.envs.conditions.base import ResetHook, SceneEdit
+from pipeline.envs.conditions.base import (
+    PoolName,
+    ResetHook,
+    SceneEdit,
+    condition_rng,
+    draw_rng,
+    pick,
+    uniform,
+)
 from pipeline.envs.conditions.placement import sample_spots
 from pipeline.envs.tabletop import Tabletop
 from pipeline.errors import InputError
