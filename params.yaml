@@ -58,9 +58,9 @@ sweep:
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
   # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
   # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
-  slice:
+  slice:    # the simulated SO-100 bench: Lite0 under BAKU and ACT, and blind (docs/so100.md)
     suites: [so100]
-    encoders: [efficientnet_lite0, kmeans_slots]
+    encoders: [efficientnet_lite0]
     seeds: [0]
     act_encoders: [efficientnet_lite0]
 

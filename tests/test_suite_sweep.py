@@ -228,8 +228,8 @@ def test_act_in_a_slice_needs_baku_as_the_main_policy():
 
 def test_the_three_suites_profile_is_the_default_plus_its_slice(tmp_path):
     """The profile is the default with LIBERO added to the slice (its render section and rollout
-    settings); everything else, the slice's grid included, is the default's, so the profile
-    cannot drift from params.yaml."""
+    settings) and k-means slots to the slice's encoders; everything else is the default's, so
+    the profile cannot drift from params.yaml."""
     from pipeline.profiles import profile_path
     from tests.conftest import REPO
 
@@ -237,6 +237,8 @@ def test_the_three_suites_profile_is_the_default_plus_its_slice(tmp_path):
     three = yaml.safe_load(profile_path("three-suites").read_text())
     assert three["sweep"]["slice"].pop("suites") == ["libero", "so100"]
     assert default["sweep"]["slice"].pop("suites") == ["so100"]
+    assert three["sweep"]["slice"].pop("encoders") == ["efficientnet_lite0", "kmeans_slots"]
+    assert default["sweep"]["slice"].pop("encoders") == ["efficientnet_lite0"]
     three["render"].pop("libero")
     three["evaluate"]["per_suite"].pop("libero")
     assert three == default
