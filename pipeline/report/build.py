@@ -210,6 +210,16 @@ def _copy_images(images: list[Path], out: Path) -> list[Path]:
     return kept
 
 
+def _suite_scale(suite: str, found: dict[str, list[dict]]) -> str:
+    """How many seeds and in-distribution episodes a suite's rows rest on (a slice suite may have
+    fewer seeds than a main one)."""
+    seeds = max(len(rows) for rows in found.values())
+    runs = [r for rows in found.values() for r in rows]
+    id_episodes = max(r["conditions"].get("id", {}).get("episodes") or 0 for r in runs)
+    return (f"{suite}: up to {seeds} seed(s) per encoder, {id_episodes} in-distribution "
+            "episodes per seed")  # fmt: skip
+
+
 def build_report(
     evals: dict[str, Path],
     out: Path,
@@ -243,11 +253,8 @@ def build_report(
     videos = [Path(os.path.relpath(v, out)) for root in evals.values()
               for v in sorted(root.glob("*/*/videos/*.mp4"))
               if not v.parent.parent.name.startswith(".")]  # an unfinished evaluation's: skipped
-    runs = [r for found in summaries.values() for rows in found.values() for r in rows]
-    seeds = max(len(rows) for found in summaries.values() for rows in found.values())
-    id_episodes = max(r["conditions"].get("id", {}).get("episodes") or 0 for r in runs)
-    header = (f"{date.today().isoformat()}, {_machine()}; {seeds} seed(s) per encoder, "
-              f"up to {id_episodes} in-distribution episodes per seed and suite")  # fmt: skip
+    scale = "; ".join(_suite_scale(suite, found) for suite, found in summaries.items())
+    header = f"{date.today().isoformat()}, {_machine()}; {scale}"
     env_title = "Success per environment, in distribution (mean ± std over seeds)"
     slots_md, slots_html = _slot_models_section(slot_scores or {}, general)
     md = [f"# {title}", "", header, "", f"## {env_title}", "",

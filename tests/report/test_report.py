@@ -154,6 +154,18 @@ def test_one_report_covers_every_suite(tmp_path):
     assert (tmp_path / "report" / "libero-generalization.png").is_file()
 
 
+def test_the_header_gives_each_suite_its_own_seed_count(tmp_path):
+    """A slice suite sweeps fewer seeds than the main grid; the header must not claim the
+    main grid's count for it."""
+    roots = {"metaworld": tmp_path / "eval" / "metaworld", "so100": tmp_path / "eval" / "so100"}
+    write_summaries(roots["metaworld"], [("global", 0, 1.0), ("global", 1, 0.5)])
+    write_summaries(roots["so100"], [("global", 0, 0.2)])
+    build_report(roots, tmp_path / "report", [], "main grid and slice")
+    header = (tmp_path / "report" / "report.md").read_text().splitlines()[2]
+    assert "metaworld: up to 2 seed(s) per encoder, 4 in-distribution episodes per seed" in header
+    assert "so100: up to 1 seed(s) per encoder, 4 in-distribution episodes per seed" in header
+
+
 def test_a_suite_without_evaluations_is_named(tmp_path):
     (tmp_path / "metaworld" / "global" / "0").mkdir(parents=True)
     (tmp_path / "metaworld" / "global" / "0" / "summary.json").write_text(
