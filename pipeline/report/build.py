@@ -24,6 +24,7 @@ from pipeline.config import ReportConfig
 from pipeline.errors import MissingInputError
 from pipeline.report.paired import (
     Interval,
+    agreed_note,
     compare_to_reference,
     comparison_metrics,
     difference_markdown,
@@ -103,6 +104,7 @@ def _policy_section(
                 f"frozen features [interval]; P = P({policy.upper()} > BAKU) + 0.5 P(tie); bold: "
                 "the interval excludes 0.")  # fmt: skip
         table_md = difference_markdown(table, columns)
+        note += agreed_note(table)
         chart = out / f"{suite}-{policy}-vs-baku.png"
         subject = f"{name}: {policy.upper()}'s success"
         charts.append(difference_chart(table, columns, chart, "BAKU", level, subject))
@@ -146,6 +148,7 @@ def _suite_section(
             note += (f" Pairing the episodes makes the median interval {ratio:.2f} of the width "
                      "of an unpaired interval on the same episodes.")  # fmt: skip
         table_md = difference_markdown(paired, columns)
+        note += agreed_note(paired)
         chart = out / f"{suite}-difference.png"
         charts.append(difference_chart(paired, columns, chart, ref, level))
         paired_md = [note, "", table_md]

@@ -4,7 +4,10 @@ Every encoder is rolled out from the same rollout seeds and scene draws, so two 
 pair up by key (task, condition, rollout seed, policy seed). A table column's success is the mean
 over its conditions of the mean over tasks (Overall: the mean of the shifted columns), as in the
 paper's tables; the bootstrap resamples episodes (each one rollout of one policy seed) within each
-(task, condition) stratum and recomputes that weighted mean, so strata keep their sizes.
+(task, condition) stratum and recomputes that weighted mean, so strata keep their sizes. Where
+every episode of every stratum in a column agrees (say, no success in any), resampling has no
+spread to find; such an interval is the Wilson score bound of each stratum's n episodes instead,
+weighted as the column, and is marked `agreed`.
 Shape legend: R resamples, S strata, n episodes of one stratum.
 """
 
@@ -18,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
+from scipy.stats import binomtest
 
 from pipeline.errors import InputError
 from pipeline.report.tables import COLUMNS, column_of, markdown_grid
@@ -25,6 +29,11 @@ from pipeline.report.tables import COLUMNS, column_of, markdown_grid
 Key = tuple[str, str, int, int]  # task, condition, rollout seed, policy seed
 Stratum = tuple[str, str]  # task, condition
 SHIFTED = ("Distractors", "Textures", "Lighting")
+AGREED_MARK = "†"
+AGREED_NOTE = (
+    "†: every episode pair of the cell agreed, so resampling has no spread; the interval is the "
+    "Wilson score bound of each task and condition's n pairs, weighted as the cell."
+)
 
 
 @dataclass(frozen=True)
@@ -34,6 +43,7 @@ class Interval:
     value: float
     lo: float
     hi: float
+    agreed: bool = False  # every episode agreed: Wilson score bounds, not bootstrap percentiles
 
 
 @dataclass(frozen=True)
@@ -49,7 +59,8 @@ class Comparison:
     def width_ratio(self) -> float:
         """Paired interval width over the unpaired one on the same episodes (below 1: narrower)."""
         wide = self.unpaired.hi - self.unpaired.lo
-        return (self.difference.hi - self.difference.lo) / wide if wide > 0 else 1.0
+        paired = 0.0 if self.difference.agreed else self.difference.hi - self.difference.lo
+        return paired / wide if wide > 0 else 1.0
 
     @property
     def excludes_zero(self) -> bool:
@@ -117,11 +128,40 @@ def stratified_bootstrap(
     confidence: float,
     resamples: int,
     rng: np.random.Generator,
+    differences: bool = False,
 ) -> dict[str, Interval]:
     """name -> weighted mean of the strata means with its percentile interval; `values` holds
-    one (n,) array per stratum (n may differ), resampled with replacement within its stratum."""
+    one (n,) array per stratum (n may differ), resampled with replacement within its stratum.
+    Values are success outcomes (0 / 1), or with `differences` paired differences of them
+    (-1 / 0 / 1); a name whose weighted strata each hold one value gets `agreement_bounds`."""
     point = np.array([v.mean() for v in values])  # (S,)
-    return weighted_intervals(point, resampled_means(values, resamples, rng), weights, confidence)
+    found = weighted_intervals(point, resampled_means(values, resamples, rng), weights, confidence)
+    for name, w in weights.items():
+        used = [v for v, x in zip(values, w, strict=True) if x > 0]
+        if used and all(np.all(v == v[0]) for v in used):
+            lo, hi = agreement_bounds(values, w, confidence, differences)
+            found[name] = Interval(found[name].value, lo, hi, agreed=True)
+    return found
+
+
+def agreement_bounds(
+    values: list[np.ndarray], weights: np.ndarray, confidence: float, differences: bool = False
+) -> tuple[float, float]:
+    """(lo, hi) for strata that each hold n copies of one value c, weighted; u is the Wilson
+    score upper bound on 0 other outcomes in n. A success rate gets c -/+ u in [0, 1]: the
+    Wilson interval of 0 or n successes in n. A paired difference gets c -/+ (1 + |c|) u in
+    [-1, 1]: a share of at most u other pairs moves it by at most that much."""
+    floor = -1.0 if differences else 0.0
+    lo = hi = 0.0
+    for v, w in zip(values, weights, strict=True):
+        if w == 0:
+            continue
+        c = float(v[0])
+        u = binomtest(0, len(v)).proportion_ci(confidence, method="wilson").high
+        span = (1 + abs(c)) * u if differences else u
+        lo += w * max(floor, c - span)
+        hi += w * min(1.0, c + span)
+    return lo, hi
 
 
 def resampled_means(
@@ -210,7 +250,7 @@ def paired_differences(
     wins = np.array([np.mean(d > 0) + 0.5 * np.mean(d == 0) for d in diffs])  # (S,)
     weights = column_weights(strata)
     rng = np.random.default_rng(seed)
-    found = stratified_bootstrap(diffs, weights, confidence, resamples, rng)
+    found = stratified_bootstrap(diffs, weights, confidence, resamples, rng, differences=True)
     apart = resampled_means([o[:, 0] for o in outcomes], resamples, rng) - resampled_means(
         [o[:, 1] for o in outcomes], resamples, rng
     )  # (R, S)
@@ -271,10 +311,17 @@ def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[s
         if c not in row:
             return ""
         d = row[c].difference
-        text = f"{d.value:+.2f} [{d.lo:+.2f}, {d.hi:+.2f}]; P={row[c].p_improvement:.2f}"
+        mark = AGREED_MARK if d.agreed else ""
+        text = f"{d.value:+.2f} [{d.lo:+.2f}, {d.hi:+.2f}]{mark}; P={row[c].p_improvement:.2f}"
         return f"**{text}**" if row[c].excludes_zero else text
 
     return markdown_grid({e: [cell(r, c) for c in columns] for e, r in table.items()}, columns)
+
+
+def agreed_note(table: dict[str, dict[str, Comparison]]) -> str:
+    """The footnote for cells marked `AGREED_MARK` (" " + the note), or "" when there are none."""
+    marked = any(v.difference.agreed for row in table.values() for v in row.values())
+    return f" {AGREED_NOTE}" if marked else ""
 
 
 def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any]:
@@ -290,6 +337,7 @@ def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any
                 "unpaired_lo": round(v.unpaired.lo, 4),
                 "unpaired_hi": round(v.unpaired.hi, 4),
                 "width_ratio": round(v.width_ratio, 4),
+                "agreed": v.difference.agreed,
             }  # fmt: skip
             for c, v in row.items()
         }

@@ -30,6 +30,35 @@ def _whiskers(mean: float, interval: Interval | None) -> tuple[float, float]:
     return max(0.0, mean - interval.lo), max(0.0, interval.hi - mean)
 
 
+def _draw_whiskers(
+    ax: plt.Axes,
+    at: np.ndarray,
+    values: list[float],
+    err: np.ndarray,
+    agreed: list[bool],
+    horizontal: bool = False,
+) -> None:
+    """Interval whiskers at `at`: solid for bootstrap intervals, dotted where every episode
+    agreed (a Wilson bound; see `pipeline.report.paired`)."""
+    for dotted in (False, True):
+        pick = np.array([a == dotted for a in agreed])
+        if not pick.any():
+            continue
+        xy = (
+            (np.asarray(values)[pick], at[pick])
+            if horizontal
+            else (at[pick], np.asarray(values)[pick])
+        )
+        bars = {"xerr" if horizontal else "yerr": err[:, pick]}
+        found = ax.errorbar(*xy, **bars, fmt="none", ecolor="black", capsize=3, elinewidth=1)
+        if dotted:
+            found[2][0].set_linestyle(":")
+
+
+def _agreed(interval: Interval | None) -> bool:
+    return bool(interval is not None and interval.agreed)
+
+
 def _color(row: Comparison | None) -> str:
     """Green above 0, red below, gray where the interval holds 0."""
     if row is not None and row.difference.lo > 0:
@@ -60,13 +89,16 @@ def bar_chart(
         err = np.array(
             [_whiskers(m, own.get(c)) for m, c in zip(means, columns, strict=True)]
         ).T  # (2, columns)
-        ax.bar(x + (i - (len(encoders) - 1) / 2) * width, means, width, yerr=err, capsize=3,
-               label=encoder)  # fmt: skip
+        at = x + (i - (len(encoders) - 1) / 2) * width
+        ax.bar(at, means, width, label=encoder)
+        _draw_whiskers(ax, at, means, err, [_agreed(own.get(c)) for c in columns])
     ax.set_xticks(x, columns)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel(f"success rate ({confidence:.0%} bootstrap CI)")
-    ax.set_title(f"{title}\nwhiskers: {confidence:.0%} bootstrap interval over episodes and seeds",
-                 fontsize=9)  # fmt: skip
+    marked = any(v.agreed for row in intervals.values() for v in row.values())
+    dotted = "\ndotted: every episode agreed, so the Wilson bound" if marked else ""
+    ax.set_title(f"{title}\nwhiskers: {confidence:.0%} bootstrap interval over episodes and seeds"
+                 f"{dotted}", fontsize=9)  # fmt: skip
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return _save(fig, out)
 
@@ -94,14 +126,19 @@ def difference_chart(
             [_whiskers(v, r.difference if r else None) for v, r in zip(values, rows, strict=True)]
         ).T
         colors = [_color(r) for r in rows]
-        ax.barh(y, values, xerr=err, capsize=3, color=colors)
+        ax.barh(y, values, color=colors)
+        _draw_whiskers(ax, y, values, err, [_agreed(r.difference if r else None) for r in rows],
+                       horizontal=True)  # fmt: skip
         ax.axvline(0, color="black", lw=0.8)
         ax.set_title(column, fontsize=9)
         ax.set_xlabel("Δ success", fontsize=8)
     axes[0][0].set_yticks(y, encoders, fontsize=8)
     axes[0][0].invert_yaxis()
+    marked = any(v.difference.agreed for row in table.values() for v in row.values())
+    dotted = "; dotted: every pair agreed, so the Wilson bound" if marked else ""
     title = (
-        f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI)"
+        f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI"
+        f"{dotted})"
     )
     # wrapped to the figure's width (about 13 characters an inch at 9 pt): one column is narrow
     fig.suptitle(textwrap.fill(title, width=int(13 * fig.get_figwidth())), fontsize=9)

@@ -13,11 +13,14 @@ from pipeline.config import ReportConfig
 from pipeline.errors import InputError
 from pipeline.report.build import build_report
 from pipeline.report.paired import (
+    AGREED_MARK,
     compare_to_reference,
+    difference_markdown,
     median_width_ratio,
     pair_up,
     paired_differences,
     stratified_bootstrap,
+    success_intervals,
 )
 
 CONDITIONS = ("id", "distractors-easy", "textures", "lighting")
@@ -171,3 +174,64 @@ def test_cells_without_any_spread_are_left_out_of_the_width_ratio():
     enc = rows("enc", lambda *k: True)  # every episode alike: no interval has width
     found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 200)
     assert median_width_ratio({"enc": found}) is None
+
+
+def wilson_upper_of_none(n: int, z: float = 1.959964) -> float:
+    """The 95% Wilson score upper bound of 0 successes in n: z^2 / (n + z^2)."""
+    return z * z / (n + z * z)
+
+
+def test_a_row_that_never_succeeds_gets_a_wilson_bound_not_a_point():
+    """0 of 20 in every stratum: resampling has no spread, so the interval is [0, u], u the
+    Wilson bound of 0 in 20 (each stratum: 2 seeds x 10 rollouts); a row with spread keeps its
+    bootstrap interval."""
+    columns, tasks = success_intervals(rows("never", lambda *k: False), 0.95, 200)
+    for interval in [*columns.values(), *tasks.values()]:
+        assert interval.agreed and interval.value == 0.0 and interval.lo == 0.0
+        assert interval.hi == pytest.approx(wilson_upper_of_none(20))
+    always, _ = success_intervals(rows("always", lambda *k: True), 0.95, 200)
+    assert always["ID"].lo == pytest.approx(1 - wilson_upper_of_none(20)) and always["ID"].hi == 1
+    mixed, _ = success_intervals(rows("mixed", lambda t, c, s, i: i < 5), 0.95, 200)
+    assert not mixed["ID"].agreed and 0 < mixed["ID"].lo < 0.5 < mixed["ID"].hi < 1
+
+
+def test_ties_on_every_pair_bound_the_difference_by_the_share_of_unseen_discordant_pairs():
+    """Both rows alike on every pair (successes and failures mixed): the paired difference is 0
+    with no bootstrap spread; it gets [-u, +u], is marked in the table, and counts as no width
+    against the unpaired interval, which does have spread."""
+    same = rows("ref", lambda t, c, s, i: i % 2 == 0)
+    found = paired_differences(pair_up("enc", rows("enc", lambda t, c, s, i: i % 2 == 0),
+                                       "ref", same), 0.95, 400)  # fmt: skip
+    cell = found["ID"].difference
+    u = wilson_upper_of_none(20)
+    assert cell.agreed and cell.value == 0.0
+    assert (cell.lo, cell.hi) == (pytest.approx(-u), pytest.approx(u))
+    assert not found["ID"].excludes_zero and found["ID"].width_ratio == 0.0
+    assert found["ID"].unpaired.hi > found["ID"].unpaired.lo
+    md = difference_markdown({"enc": found}, ["ID"])
+    assert f"+0.00 [{-u:+.2f}, {u:+.2f}]{AGREED_MARK}; P=0.50" in md
+
+
+def test_a_difference_won_on_every_pair_keeps_a_lower_bound_below_one():
+    ref = rows("ref", lambda *k: False)
+    enc = rows("enc", lambda t, c, s, i: c == "textures")
+    found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 200)
+    u = wilson_upper_of_none(20)
+    textures = found["Textures"].difference
+    assert textures.agreed and textures.value == 1.0 and textures.hi == 1.0
+    assert textures.lo == pytest.approx(1 - 2 * u) and found["Textures"].excludes_zero
+    assert found["Overall"].difference.agreed  # its strata: all tied or all won
+    assert found["Overall"].difference.lo == pytest.approx((1 - 2 * u - u - u) / 3)
+
+
+def test_the_report_marks_cells_where_every_pair_agreed(tmp_path):
+    root = tmp_path / "eval"
+    write_eval(root, "global", 0, rows("global", lambda *k: False, seeds=(0,)))
+    write_eval(root, "slots", 0, rows("slots", lambda t, c, s, i: c == "id" and i < 4, seeds=(0,)))
+    settings = ReportConfig(reference="global", resamples=200)
+    metrics = build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    cells = metrics["metaworld"]["difference_vs_reference"]["encoders"]["slots"]
+    assert cells["Textures"]["agreed"] and not cells["ID"]["agreed"]
+    assert cells["Textures"]["hi"] == pytest.approx(wilson_upper_of_none(10), abs=1e-4)
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert f"]{AGREED_MARK}; P=0.50" in md and "Wilson score bound" in md
