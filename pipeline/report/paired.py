@@ -38,7 +38,7 @@ AGREED_NOTE = (
 
 @dataclass(frozen=True)
 class Interval:
-    """A point estimate with its bootstrap interval."""
+    """A point estimate with its bootstrap interval (or, where `agreed`, its Wilson bound)."""
 
     value: float
     lo: float
@@ -318,10 +318,14 @@ def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[s
     return markdown_grid({e: [cell(r, c) for c in columns] for e, r in table.items()}, columns)
 
 
+def any_agreed(table: dict[str, dict[str, Comparison]]) -> bool:
+    """Whether some cell's difference is an `agreed` bound rather than a bootstrap interval."""
+    return any(v.difference.agreed for row in table.values() for v in row.values())
+
+
 def agreed_note(table: dict[str, dict[str, Comparison]]) -> str:
     """The footnote for cells marked `AGREED_MARK` (" " + the note), or "" when there are none."""
-    marked = any(v.difference.agreed for row in table.values() for v in row.values())
-    return f" {AGREED_NOTE}" if marked else ""
+    return f" {AGREED_NOTE}" if any_agreed(table) else ""
 
 
 def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any]:

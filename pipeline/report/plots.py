@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pipeline.report.paired import Comparison, Interval  # noqa: E402
+from pipeline.report.paired import Comparison, Interval, any_agreed  # noqa: E402
 
 
 def _save(fig: plt.Figure, out: Path) -> Path:
@@ -134,8 +134,7 @@ def difference_chart(
         ax.set_xlabel("Δ success", fontsize=8)
     axes[0][0].set_yticks(y, encoders, fontsize=8)
     axes[0][0].invert_yaxis()
-    marked = any(v.difference.agreed for row in table.values() for v in row.values())
-    dotted = "; dotted: every pair agreed, so the Wilson bound" if marked else ""
+    dotted = "; dotted: every pair agreed, so the Wilson bound" if any_agreed(table) else ""
     title = (
         f"{subject} minus {reference}'s on paired episodes ({confidence:.0%} paired bootstrap CI"
         f"{dotted})"
