@@ -64,12 +64,17 @@ class EncoderOptions:
     """Compute dtype on the CPU (bfloat16 autocast where measured to be accurate enough)."""
     random_init: bool = False
     """Build the exact architecture with random weights (tests; no download)."""
+    runtime: Literal["onnxruntime", "torch"] = "onnxruntime"
+    """What runs a CPU network that can be exported (EfficientNet-Lite0): ONNX Runtime (2 to 3x
+    faster on a CPU, within 1e-4 of torch) or torch; any other network always runs in torch."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Family-specific options (slot models: their checkpoint folder, number of slots...)."""
 
     def __post_init__(self) -> None:
         if self.image_size is not None and self.image_size <= 0:
             raise InputError(f"image_size must be positive, got {self.image_size}")
+        if self.runtime not in ("onnxruntime", "torch"):
+            raise InputError(f"runtime must be onnxruntime or torch, got {self.runtime!r}")
 
 
 EncoderFactory = Callable[[EncoderOptions], FrozenEncoder]

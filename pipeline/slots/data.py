@@ -183,10 +183,12 @@ def build_backbone(
     random_init: bool = False,
     final_norm: bool = True,
     keys: bool = False,
+    runtime: str = "onnxruntime",
 ) -> FeatureBackbone:
     """EfficientNet-Lite0 at stride 16 (112-d) or 8 (40-d), or DINOv2 ViT-B/14 or DINO ViT-B/16
     patches (768-d), after the final norm or (`final_norm=False`) from the last block, as DINOSAUR
-    reads them; with `keys` (the ViTs) each patch also carries the last block's attention keys."""
+    reads them; with `keys` (the ViTs) each patch also carries the last block's attention keys.
+    `runtime`: what runs Lite0 on a CPU (`pipeline.encoders.onnx_runtime`); ViTs run in torch."""
     from pipeline.encoders.base import EncoderOptions
     from pipeline.encoders.torch_encoder import freeze
 
@@ -206,7 +208,10 @@ def build_backbone(
         if keys:
             raise InputError("Lite0 has no attention keys (keys are the ViTs')")
         model, sha = lite0_backbone(options)
-        network, dim = StrideMap(model, stages[stride]), {16: 112, 8: 40}[stride]
+        from pipeline.encoders.onnx_runtime import on_runtime
+
+        network = on_runtime(StrideMap(model, stages[stride]), runtime, image_size)
+        dim = {16: 112, 8: 40}[stride]
         preprocess = lite0_preprocess(image_size)
     elif name in VIT_BACKBONES:
         from pipeline.encoders.families.dinov2 import Tokens, TokensAndKeys

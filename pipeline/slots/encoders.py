@@ -310,9 +310,8 @@ def _geometry(options: EncoderOptions) -> bool:
 
 
 def _backbone(name: str, stride: int, size: int, options: EncoderOptions) -> Any:
-    return build_backbone(
-        name, stride, size, options.extra.get("backbone_weights"), options.random_init
-    )
+    return build_backbone(name, stride, size, options.extra.get("backbone_weights"),
+                          options.random_init, runtime=options.runtime)  # fmt: skip
 
 
 def _lite0(options: EncoderOptions) -> Any:

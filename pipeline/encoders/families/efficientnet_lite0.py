@@ -17,6 +17,7 @@ from torch import nn
 
 from pipeline.encoders.base import ENCODERS, EncoderOptions
 from pipeline.encoders.fold import fold_batch_norms
+from pipeline.encoders.onnx_runtime import on_runtime
 from pipeline.encoders.preprocess import Preprocess
 from pipeline.encoders.torch_encoder import TorchEncoder, freeze
 from pipeline.encoders.weights import WeightSource, resolve_weights, sha256_file
@@ -108,7 +109,8 @@ def efficientnet_lite0(options: EncoderOptions) -> TorchEncoder:
     """Global: the pooled 1280-d vector."""
     size = options.image_size or DEFAULT_SIZE
     model, sha = lite0_backbone(options)
-    return TorchEncoder("efficientnet_lite0", "global", (1, 1280), Pooled(model),
+    network = on_runtime(Pooled(model), options.runtime, size)
+    return TorchEncoder("efficientnet_lite0", "global", (1, 1280), network,
                         lite0_preprocess(size), sha, options.dtype)  # fmt: skip
 
 
@@ -118,5 +120,6 @@ def efficientnet_lite0_dense(options: EncoderOptions) -> TorchEncoder:
     size = options.image_size or DEFAULT_SIZE
     model, sha = lite0_backbone(options)
     cells = math.ceil(size / 16) ** 2
-    return TorchEncoder("efficientnet_lite0_dense", "dense", (cells, 112), StrideMap(model),
+    network = on_runtime(StrideMap(model), options.runtime, size)
+    return TorchEncoder("efficientnet_lite0_dense", "dense", (cells, 112), network,
                         lite0_preprocess(size), sha, options.dtype)  # fmt: skip
