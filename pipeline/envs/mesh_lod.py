@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -153,18 +154,29 @@ def _replace(mesh: Any, lod: dict[str, np.ndarray]) -> None:
         mesh.userfacetexcoord = lod["facetex"].reshape(-1).tolist()
 
 
-def _shrink_texture(texture: Any, path: str) -> None:
+@lru_cache(maxsize=128)
+def _shrunk(path: str, modified_ns: int) -> tuple[int, int, bytes] | None:
+    """(width, height, RGB bytes) of the image at `path` downscaled to `MAX_TEXTURE` a side, or
+    None when it is that small already; kept per process (an env build used to decode every
+    texture file again), keyed by the file's modification time."""
     from PIL import Image
 
     with Image.open(path) as image:
         rgb = image.convert("RGB")
         if max(rgb.size) <= MAX_TEXTURE:
-            return
+            return None
         factor = MAX_TEXTURE / max(rgb.size)
         small = rgb.resize((max(1, round(rgb.width * factor)), max(1, round(rgb.height * factor))))
+    return small.width, small.height, np.asarray(small, dtype=np.uint8).tobytes()
+
+
+def _shrink_texture(texture: Any, path: str) -> None:
+    shrunk = _shrunk(path, os.stat(path).st_mtime_ns)
+    if shrunk is None:
+        return
     texture.file = ""
-    texture.width, texture.height, texture.nchannel = small.width, small.height, 3
-    texture.data = np.asarray(small, dtype=np.uint8).tobytes()
+    texture.width, texture.height, texture.nchannel = shrunk[0], shrunk[1], 3
+    texture.data = shrunk[2]
 
 
 def lighten(spec: mujoco.MjSpec, root: str | None = None) -> int:

@@ -367,7 +367,8 @@ def _untrained(
 ) -> LearnedSlots:
     """The model of `cfg` with random weights over its backbone, randomly initialised (tests)."""
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size, random_init=True,
-                              final_norm=cfg.backbone_final_norm)  # fmt: skip
+                              final_norm=cfg.backbone_final_norm,
+                              runtime=options.runtime)  # fmt: skip
     model = build_model(cfg, backbone.dim, backbone.grid[0] * backbone.grid[1]).eval()
     return _learned(name, backbone, model, "random-init", video, options, describe)
 
@@ -391,6 +392,7 @@ def _ours(name: str, video: bool, options: EncoderOptions) -> LearnedSlots:
         want["preprocess"]["crop"],
         options.extra.get("backbone_weights"),
         final_norm=want.get("final_norm", True),
+        runtime=options.runtime,
     )
     if backbone.weights_sha256 != want["weights_sha256"]:
         raise InputError(

@@ -6,6 +6,8 @@ Parametrized over the suites that build their scenes with `light` apart from `fa
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
@@ -76,3 +78,29 @@ def test_relative_asset_files_resolve_against_the_model_folder(tmp_path):
     assert asset_path(spec, "/abs/a.stl", spec.meshdir) == "/abs/a.stl"
     root = str(tmp_path)
     assert asset_path(spec, "a.stl", spec.meshdir, root) == f"{root}/meshes/a.stl"
+
+
+def test_a_shrunk_texture_is_decoded_once_per_process_and_again_when_its_file_changes(
+    tmp_path, monkeypatch
+):
+    from PIL import Image
+
+    from pipeline.envs import mesh_lod
+
+    picture = tmp_path / "wood.png"
+    Image.new("RGB", (1024, 768), (120, 80, 40)).save(picture)
+    spec = mujoco.MjSpec()
+    opened = []
+    real_open = Image.open
+    monkeypatch.setattr(Image, "open", lambda path: opened.append(path) or real_open(path))
+    textures = [spec.add_texture(name=f"t{i}", file=str(picture)) for i in range(2)]
+    for texture in textures:
+        texture.type = mujoco.mjtTexture.mjTEXTURE_2D
+        mesh_lod._shrink_texture(texture, str(picture))
+    assert len(opened) == 1
+    assert [(t.width, t.height, t.file) for t in textures] == [(mesh_lod.MAX_TEXTURE, 384, "")] * 2
+    before = mesh_lod._shrunk(str(picture), os.stat(picture).st_mtime_ns)[2]
+    Image.new("RGB", (1024, 768), (0, 0, 255)).save(picture)
+    os.utime(picture, ns=(1, 1))  # another modification time
+    mesh_lod._shrink_texture(spec.add_texture(name="t2", file=str(picture)), str(picture))
+    assert len(opened) == 2 and mesh_lod._shrunk(str(picture), 1)[2] != before
