@@ -2,8 +2,8 @@
 (preprocessing included), for each Lite0 encoder of the default profile at its input size.
 
 Run: `pytest tests/bench/bench_onnx_runtime.py -m bench -s`. Prints the median milliseconds of
-a batch for each side, one after the other in one process, and torch / ONNX Runtime; checks
-the tokens agree.
+a batch for each side, the sides run in turn round after round, and torch / ONNX Runtime;
+checks the tokens agree.
 """
 
 from __future__ import annotations
@@ -23,14 +23,19 @@ BATCHES = (1, 12, 32)  # one env, the default's evaluate slots, the encode stage
 ROUNDS = 30
 
 
-def milliseconds(run, rounds: int = ROUNDS) -> float:
-    run()  # warm-up (the first ONNX Runtime call makes and checks its session)
-    times = []
-    for _ in range(rounds):
-        started = time.perf_counter()
+def interleaved(runs: dict[str, object], rounds: int = ROUNDS) -> dict[str, float]:
+    """Median milliseconds of each of `runs`, run in turn round after round (so that the shared
+    machine's drift falls on every side alike), after one warm-up call each (the first ONNX
+    Runtime call makes and checks its session)."""
+    times: dict[str, list[float]] = {side: [] for side in runs}
+    for run in runs.values():
         run()
-        times.append(time.perf_counter() - started)
-    return 1e3 * statistics.median(times)
+    for _ in range(rounds):
+        for side, run in runs.items():
+            started = time.perf_counter()
+            run()
+            times[side].append(time.perf_counter() - started)
+    return {side: 1e3 * statistics.median(t) for side, t in times.items()}
 
 
 @pytest.mark.bench
@@ -47,11 +52,14 @@ def test_onnx_runtime_against_torch(name):
         x = (onnx.preprocess if hasattr(onnx, "preprocess") else onnx.backbone.preprocess)(frames)
         np.testing.assert_allclose(onnx.encode(frames), eager.encode(frames), rtol=1e-3, atol=1e-3)
         with torch.inference_mode():
-            rows = {}
-            for side, net, enc in (("torch", torch_network, eager), ("onnx", network, onnx)):
-                rows[side] = (milliseconds(lambda n=net, x=x: n(x)),
-                              milliseconds(lambda e=enc, f=frames: e.encode(f)))  # fmt: skip
-        print(f"\n{name} at {size} px, batch {batch}: network torch {rows['torch'][0]:.1f} ms, "
-              f"onnx {rows['onnx'][0]:.1f} ms ({rows['torch'][0] / rows['onnx'][0]:.2f}x); "
-              f"encode torch {rows['torch'][1]:.1f} ms, onnx {rows['onnx'][1]:.1f} ms "
-              f"({rows['torch'][1] / rows['onnx'][1]:.2f}x)")  # fmt: skip
+            ms = interleaved({
+                "network torch": lambda x=x: torch_network(x),
+                "network onnx": lambda x=x: network(x),
+                "encode torch": lambda f=frames: eager.encode(f),
+                "encode onnx": lambda f=frames: onnx.encode(f),
+            })  # fmt: skip
+        print(f"\n{name} at {size} px, batch {batch}: network torch {ms['network torch']:.1f} "
+              f"ms, onnx {ms['network onnx']:.1f} ms "
+              f"({ms['network torch'] / ms['network onnx']:.2f}x); encode torch "
+              f"{ms['encode torch']:.1f} ms, onnx {ms['encode onnx']:.1f} ms "
+              f"({ms['encode torch'] / ms['encode onnx']:.2f}x)")  # fmt: skip
