@@ -65,8 +65,8 @@ class EncoderOptions:
     random_init: bool = False
     """Build the exact architecture with random weights (tests; no download)."""
     runtime: Literal["onnxruntime", "torch"] = "onnxruntime"
-    """What runs a CPU network that can be exported (EfficientNet-Lite0): ONNX Runtime (2 to 3x
-    faster on a CPU, within 1e-4 of torch) or torch; any other network always runs in torch."""
+    """What runs a CPU network that can be exported (EfficientNet-Lite0): ONNX Runtime (1.2 to
+    2.6x faster on a CPU, within 1e-4 of torch) or torch; any other network runs in torch."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Family-specific options (slot models: their checkpoint folder, number of slots...)."""
 

@@ -2,9 +2,9 @@
 
 ONNX Runtime fuses what torch runs op by op in eager mode (a convolution with its activation and
 its "same" padding) and keeps convolution weights pre-packed for the CPU: EfficientNet-Lite0 runs
-2 to 3 times faster on a 2-core CPU than in torch, to within 1e-4 of torch's output. The graph is
-exported once per architecture and input size (`torch.onnx.export`, about 12 s for Lite0) and
-cached under `$MANIREP_CACHE` (default `~/.cache/manirep`)/onnx; each network then writes its own
+1.2 to 2.6 times faster on a 2-core CPU than in torch (more at small batches), to within 1e-4
+of torch's output. The graph is exported once per architecture and input size
+(`torch.onnx.export`, about 10 s for Lite0) and cached under `$MANIREP_CACHE` (default `~/.cache/manirep`)/onnx; each network then writes its own
 weights into the graph's initializers by name, so random-init and loaded networks share one
 export. Every new session is checked against the torch module on a probe batch before use.
 Anything but float32 on the CPU (a GPU, bfloat16 autocast) runs the torch module.
