@@ -4,10 +4,11 @@ ONNX Runtime fuses what torch runs op by op in eager mode (a convolution with it
 its "same" padding) and keeps convolution weights pre-packed for the CPU: EfficientNet-Lite0 runs
 1.2 to 2.6 times faster on a 2-core CPU than in torch (more at small batches), to within 1e-4
 of torch's output. The graph is exported once per architecture and input size
-(`torch.onnx.export`, about 10 s for Lite0) and cached under `$MANIREP_CACHE` (default `~/.cache/manirep`)/onnx; each network then writes its own
-weights into the graph's initializers by name, so random-init and loaded networks share one
-export. Every new session is checked against the torch module on a probe batch before use.
-Anything but float32 on the CPU (a GPU, bfloat16 autocast) runs the torch module.
+(`torch.onnx.export`, about 10 s for Lite0) and cached under `$MANIREP_CACHE` (default
+`~/.cache/manirep`)/onnx; each network then writes its own weights into the graph's
+initializers by name, so random-init and loaded networks share one export. Every new session
+is checked against the torch module on a probe batch before use. Anything but float32 on the
+CPU (a GPU, bfloat16 autocast) runs the torch module.
 Shape legend: B frames, 3 colour channels, S input size.
 """
 
@@ -82,11 +83,12 @@ def _export(network: nn.Module, size: int) -> bytes:
     return program.model_proto.SerializeToString()
 
 
-def cached_graph(network: nn.Module, size: int) -> bytes:
+def cached_graph(network: nn.Module, size: int, again: bool = False) -> bytes:
     """The exported graph of `network`'s architecture at `size`, from the cache or exported now
-    (written atomically, so that processes exporting at once do not see half a file)."""
+    (written atomically, so that processes exporting at once do not see half a file); `again`
+    exports it anew over the cached file."""
     path = cache_dir() / f"{type(network).__name__}-{size}-{graph_key(network, size)}.onnx"
-    if path.is_file():
+    if path.is_file() and not again:
         return path.read_bytes()
     print(f"exporting {type(network).__name__} at {size} px to ONNX (once per machine)...",
           file=sys.stderr)  # fmt: skip
@@ -137,13 +139,17 @@ class OnnxRuntimeNetwork(nn.Module):
 
     def _new_session(self) -> Any:
         import onnxruntime as ort
+        from google.protobuf.message import DecodeError
 
         options = ort.SessionOptions()
         options.intra_op_num_threads = self._threads
         options.inter_op_num_threads = 1
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         options.log_severity_level = 3
-        graph = with_weights(cached_graph(self.inner, self.size), self.inner)
+        try:
+            graph = with_weights(cached_graph(self.inner, self.size), self.inner)
+        except DecodeError:  # a cached file damaged on disk: export it again
+            graph = with_weights(cached_graph(self.inner, self.size, again=True), self.inner)
         session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
         self._check(session)
         return session

@@ -104,3 +104,13 @@ def test_a_session_follows_torchs_thread_count_and_is_not_pickled():
 def test_an_unknown_runtime_is_refused_naming_the_known_ones():
     with pytest.raises(InputError, match="onnxruntime or torch.*'tensorrt'"):
         EncoderOptions(runtime="tensorrt")
+
+
+def test_a_damaged_cached_graph_is_exported_again():
+    lite0("efficientnet_lite0", "onnxruntime").encode(FRAMES)
+    (graph,) = cache_dir().glob("Pooled-64-*.onnx")
+    graph.write_bytes(graph.read_bytes()[:1000])  # truncated on disk
+    again = lite0("efficientnet_lite0", "onnxruntime", 5).encode(FRAMES)
+    np.testing.assert_allclose(again, lite0("efficientnet_lite0", "torch", 5).encode(FRAMES),
+                               atol=1e-4)  # fmt: skip
+    assert graph.stat().st_size > 1_000_000
