@@ -10,6 +10,7 @@ from pipeline.deploy.clamp import JointClamp
 from pipeline.deploy.lerobot_runner import LeRobotRunner, is_lerobot_policy
 from pipeline.deploy.loop import Deployment
 from pipeline.deploy.robot_io import RobotIO
+from pipeline.encoders.base import warm_up
 from pipeline.errors import InputError
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint
 from pipeline.policies.fit import BLIND
@@ -73,6 +74,7 @@ def build_deployment(
         bundle.check_features({"name": encoder.name, "kind": encoder.kind,
                                "token_shape": list(encoder.token_shape),
                                "weights_sha256": encoder.weights_sha256})  # fmt: skip
+        warm_up(encoder)
     elif bundle.model.cfg.kind != BLIND:
         raise InputError(
             f"{policy} was trained on {bundle.encoder.get('name')} features, not blind"
@@ -101,6 +103,7 @@ def lerobot_deployment(
     family, options = params.encoder_options(encoder_name)
     encoder = build_encoder(family, options)
     runner.check_tokens(encoder.name, encoder.token_shape)
+    warm_up(encoder)
     chosen = cameras or runner.cameras
     if len(chosen) != len(runner.cameras):
         raise InputError(f"the policy reads {len(runner.cameras)} camera(s) "

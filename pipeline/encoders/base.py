@@ -79,3 +79,14 @@ class EncoderOptions:
 
 EncoderFactory = Callable[[EncoderOptions], FrozenEncoder]
 ENCODERS: Registry[EncoderFactory] = Registry("encoder")
+
+
+def warm_up(encoder: FrozenEncoder, size: int = 64) -> None:
+    """One blank frame through `encoder`, so that the first real frame of a control loop pays no
+    one-time cost (an ONNX Runtime session made and checked, torch's first-call allocations);
+    its streams are cleared after."""
+    frames = np.zeros((1, size, size, 3), np.uint8)
+    seg = np.zeros((1, size, size), np.uint8) if encoder.needs_segmentation else None
+    encoder.reset(1)
+    encoder.encode(frames, seg, [0])
+    encoder.reset(1)

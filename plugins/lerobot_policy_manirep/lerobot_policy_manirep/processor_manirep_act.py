@@ -37,7 +37,7 @@ class EncodeImagesStep(ObservationProcessorStep):
     token_shape: list[int] = field(default_factory=list)  # (N, D) the policy was trained on
 
     def __post_init__(self) -> None:
-        from pipeline.encoders.base import EncoderOptions
+        from pipeline.encoders.base import EncoderOptions, warm_up
         from pipeline.zoo import build_encoder
 
         extra = {"checkpoint": self.checkpoint} if self.checkpoint else {}
@@ -46,6 +46,7 @@ class EncodeImagesStep(ObservationProcessorStep):
         if list(self._frozen.token_shape) != list(self.token_shape):
             raise ValueError(f"the policy was trained on tokens of shape {list(self.token_shape)}; "
                              f"{self.encoder} gives {list(self._frozen.token_shape)}")  # fmt: skip
+        warm_up(self._frozen)  # the robot's first frame is not kept waiting
         self._frozen.reset(len(self.cameras))
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
