@@ -15,6 +15,21 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+  libero:                     # LIBERO-90 with our scripted experts, swept in sweep.slice (docs/libero.md)
+    tasks:
+      - k1-put-the-black-bowl-on-the-plate
+      - k7-put-the-white-bowl-on-the-plate
+      - l2-pick-up-the-milk-and-put-it-in-the-basket
+    demos_per_task: 10
+    cameras: [agentview]
+    resolution: [128, 128]
+    quality: fast             # decimated scene meshes and smaller textures, same physics
+    segmentation: true
+    seed: 0
+    max_attempts: 10
+    horizon: 300
+    chunk_frames: 32
+    shard_frames: 512
   so100:                      # the simulated SO-100 bench, swept in sweep.slice (docs/so100.md)
     tasks: [lift-cube, cube-in-bowl, cube-on-square]
     demos_per_task: 30
@@ -58,8 +73,8 @@ sweep:
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
   # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
   # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
-  slice:    # the simulated SO-100 bench: Lite0 under BAKU and ACT, and blind (docs/so100.md)
-    suites: [so100]
+  slice:    # LIBERO-90 and the simulated SO-100 bench: Lite0 under BAKU and ACT, and blind
+    suites: [libero, so100]
     encoders: [efficientnet_lite0]
     seeds: [0]
     act_encoders: [efficientnet_lite0]
@@ -164,7 +179,11 @@ evaluate:
   threads: 0
   backend: local    # ray: whole waves over `workers` Ray actors (docs/scale-out.md)
   ray_address: ""
-  per_suite: {}     # keys that differ in one suite of sweep.suites, e.g. {libero: {horizon: 300}}
+  per_suite:        # keys that differ in one suite of sweep.suites or sweep.slice.suites
+    libero:         # a LIBERO step costs ~5x MetaWorld's: fewer rollouts, one condition per column
+      horizon: 300
+      episodes_per_task: 2
+      conditions: [id, distractors-hard, textures, lighting]
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:
