@@ -613,13 +613,13 @@ stages:
   train_act_slice:
     <<: *train_act
     matrix:
-      suite: ${sweep.slice.suites}
+      suite: ${sweep.slice.act_suites}
       encoder: ${sweep.slice.act_encoders}
       seed: ${sweep.slice.seeds}
   evaluate_act_slice:
     <<: *evaluate_act
     matrix:
-      suite: ${sweep.slice.suites}
+      suite: ${sweep.slice.act_suites}
       encoder: ${sweep.slice.act_encoders}
       seed: ${sweep.slice.seeds}
 

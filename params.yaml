@@ -78,6 +78,7 @@ sweep:
     encoders: [efficientnet_lite0]
     seeds: [0]
     act_encoders: [efficientnet_lite0]
+    act_suites: [so100]   # ACT beside BAKU on SO-100 only (the study's real-arm policy)
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).
@@ -181,9 +182,10 @@ evaluate:
   ray_address: ""
   per_suite:        # keys that differ in one suite of sweep.suites or sweep.slice.suites
     libero:         # a LIBERO step costs ~5x MetaWorld's: fewer rollouts, one condition per column
-      horizon: 300
+      horizon: 200    # the experts take 114 steps on average
       episodes_per_task: 2
       conditions: [id, distractors-hard, textures, lighting]
+    so100: {episodes_per_task: 2}
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:

@@ -183,7 +183,7 @@ def with_policy(cfg: Params, policy_type: str | None) -> Params:
 
     section = {**to_mapping(cfg.train), "policy": policy_type}
     train = from_mapping(TrainConfig, section, where="--policy-type")
-    no_act = replace(cfg.sweep.slice, act_encoders=())
+    no_act = replace(cfg.sweep.slice, act_encoders=(), act_suites=())
     return replace(cfg, train=train, sweep=replace(cfg.sweep, act_encoders=(), slice=no_act))
 
 

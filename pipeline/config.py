@@ -287,9 +287,20 @@ class SliceConfig:
     """Training seeds in these suites."""
     act_encoders: tuple[str, ...] = ()
     """Encoders of `encoders` also trained with ACT here: rows `<encoder>+act`."""
+    act_suites: tuple[str, ...] = ()
+    """Suites of `suites` in which the `act_encoders` train with ACT (none: no ACT)."""
 
     def __post_init__(self) -> None:
         _check_grid(self.suites, self.encoders, self.seeds, self.act_encoders, "sweep.slice")
+        outside = [s for s in self.act_suites if s not in self.suites]
+        if outside or len(set(self.act_suites)) != len(self.act_suites):
+            raise InputError(f"sweep.slice: act_suites must be suites of sweep.slice.suites "
+                             f"{list(self.suites)}, each once; got {list(self.act_suites)}")
+
+    @property
+    def trains_act(self) -> bool:
+        """Whether any ACT policy is trained in this slice."""
+        return bool(self.act_encoders and self.act_suites)
 
 
 def _check_grid(suites: tuple[str, ...], encoders: tuple[str, ...], seeds: tuple[int, ...],
@@ -419,7 +430,7 @@ class Params:
                 f"({sorted(self.encoders)}); slot models of `pretrain:` are swept in the main grid "
                 "(sweep.encoders) only"
             )
-        with_act = self.sweep.act_encoders or self.sweep.slice.act_encoders
+        with_act = self.sweep.act_encoders or self.sweep.slice.trains_act
         if with_act and self.train.policy != "baku":
             raise InputError(f"act_encoders train ACT beside BAKU, so train.policy must be "
                              f"baku; got {self.train.policy!r}")  # fmt: skip

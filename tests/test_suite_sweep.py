@@ -100,6 +100,7 @@ def test_dvc_fans_every_stage_out_over_the_suites(tmp_path):
     two = yaml.safe_load((REPO / "params.yaml").read_text())
     two["render"]["libero"] = {"tasks": ["k3-turn-on-the-stove"]}
     two["sweep"].update(suites=["metaworld", "libero"], encoders=["efficientnet_lite0"], seeds=[0])
+    two["sweep"]["slice"]["suites"] = ["so100"]  # each suite in one grid
     listed = stage_names(tmp_path, two)
     for suite in ("metaworld", "libero"):
         assert f"render@{suite}" in listed and f"encode@{suite}-efficientnet_lite0" in listed
@@ -180,7 +181,8 @@ def test_the_slice_fans_out_its_own_smaller_grid(tmp_path):
     two["render"]["libero"] = {"tasks": ["k3-turn-on-the-stove"]}
     two["sweep"].update(encoders=["efficientnet_lite0", "kmeans_slots"], seeds=[0, 1])
     two["sweep"]["slice"] = {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
-                             "seeds": [0], "act_encoders": ["efficientnet_lite0"]}  # fmt: skip
+                             "seeds": [0], "act_encoders": ["efficientnet_lite0"],
+                             "act_suites": ["libero"]}  # fmt: skip
     listed = set(stage_names(tmp_path, two))
     assert {"train@metaworld-kmeans_slots-1", "train_blind@metaworld-1"} <= listed
     assert {"render@libero", "encode_slice@libero-efficientnet_lite0",
@@ -191,6 +193,26 @@ def test_the_slice_fans_out_its_own_smaller_grid(tmp_path):
     libero = {name for name in listed if "libero" in name}
     assert not {n for n in libero if "kmeans" in n or n.endswith("-1") or "slots@" in n}
     assert not any(name.startswith(("encode@libero", "train@libero")) for name in listed)
+
+
+def test_act_runs_in_the_slice_suites_act_suites_names(tmp_path):
+    """The default's slice: ACT beside BAKU on SO-100, BAKU alone on LIBERO."""
+    from tests.conftest import REPO
+
+    listed = set(stage_names(tmp_path, yaml.safe_load((REPO / "params.yaml").read_text())))
+    assert {"train_act_slice@so100-efficientnet_lite0-0",
+            "evaluate_act_slice@so100-efficientnet_lite0-0",
+            "evaluate_slice@libero-efficientnet_lite0-0"} <= listed  # fmt: skip
+    assert not {n for n in listed if n.startswith(("train_act_slice@libero",
+                                                    "evaluate_act_slice@libero"))}  # fmt: skip
+
+
+@pytest.mark.parametrize("act_suites", [["metaworld"], ["libero", "libero"]])
+def test_act_suites_outside_the_slice_are_refused(act_suites):
+    with pytest.raises(ConfigError, match="act_suites must be suites of sweep.slice.suites"):
+        params(sweep={"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
+                                "act_encoders": ["efficientnet_lite0"], "act_suites": act_suites}},
+               encoders={"efficientnet_lite0": {}})  # fmt: skip
 
 
 def test_a_slice_suite_is_one_of_the_suites_stages_take():
@@ -222,25 +244,30 @@ def test_a_bad_slice_is_refused_at_load(sweep, match):
 def test_act_in_a_slice_needs_baku_as_the_main_policy():
     with pytest.raises(ConfigError, match="train.policy must be baku"):
         params(sweep={"slice": {"suites": ["libero"], "encoders": ["efficientnet_lite0"],
-                                "act_encoders": ["efficientnet_lite0"]}},
+                                "act_encoders": ["efficientnet_lite0"], "act_suites": ["libero"]}},
                encoders={"efficientnet_lite0": {}}, train={"policy": "act"})  # fmt: skip
 
 
 def test_the_three_suites_profile_is_the_default_plus_its_slice(tmp_path):
-    """The profile is the default with LIBERO added to the slice (its render section and rollout
-    settings) and k-means slots to the slice's encoders; everything else is the default's, so
-    the profile cannot drift from params.yaml."""
+    """The profile is the default with k-means slots added to the slice's encoders, ACT on LIBERO
+    too, and LIBERO rolled out under every condition; everything else is the default's, so the
+    profile cannot drift from params.yaml."""
     from pipeline.profiles import profile_path
     from tests.conftest import REPO
 
     default = yaml.safe_load((REPO / "params.yaml").read_text())
     three = yaml.safe_load(profile_path("three-suites").read_text())
-    assert three["sweep"]["slice"].pop("suites") == ["libero", "so100"]
-    assert default["sweep"]["slice"].pop("suites") == ["so100"]
+    assert three["sweep"]["slice"]["suites"] == default["sweep"]["slice"]["suites"]
+    assert "libero" in default["sweep"]["slice"]["suites"] and "libero" in default["render"]
     assert three["sweep"]["slice"].pop("encoders") == ["efficientnet_lite0", "kmeans_slots"]
     assert default["sweep"]["slice"].pop("encoders") == ["efficientnet_lite0"]
-    three["render"].pop("libero")
+    assert three["sweep"]["slice"].pop("act_suites") == ["libero", "so100"]
+    assert default["sweep"]["slice"].pop("act_suites") == ["so100"]
+    assert "conditions" not in three["evaluate"]["per_suite"]["libero"]  # all of them
+    assert default["evaluate"]["per_suite"]["libero"]["conditions"] != default["evaluate"][
+        "conditions"]  # fmt: skip
     three["evaluate"]["per_suite"].pop("libero")
+    default["evaluate"]["per_suite"].pop("libero")
     assert three == default
     listed = set(stage_names(tmp_path, yaml.safe_load(profile_path("three-suites").read_text())))
     assert {"evaluate_slice@libero-kmeans_slots-0", "evaluate_act_slice@so100-efficientnet_lite0-0",

@@ -57,6 +57,7 @@ sweep:
     encoders: []
     seeds: [0]
     act_encoders: []
+    act_suites: []
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).

@@ -68,6 +68,7 @@ sweep:
     encoders: []
     seeds: [0]
     act_encoders: []
+    act_suites: []
 # DINOSAUR* and VIDEOSAUR*: slot attention over frozen DINOv2 ViT-B/14, retrained on robot video
 # with the paper's settings (its table of pre-training configurations). Without `sources` they
 # train on the rendered demonstrations; the paper's robot mixture is LeRobot-format datasets:

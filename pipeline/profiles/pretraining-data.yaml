@@ -58,6 +58,7 @@ sweep:
     encoders: []
     seeds: [0]
     act_encoders: []
+    act_suites: []
 # VIDEOSAUR* with the paper's pre-training settings; only the training video differs.
 pretrain:
   videosaur_bridge: &videosaur

@@ -53,6 +53,7 @@ sweep:
     encoders: []
     seeds: [0]
     act_encoders: []
+    act_suites: []
 
 # No slot pretraining here: the learned slot models are the default profile's (MetaWorld).
 pretrain: {}

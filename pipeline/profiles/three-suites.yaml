@@ -1,7 +1,7 @@
-# three-suites: the default profile (MetaWorld, every stage for real on a 2-core CPU with no
-# network) plus LIBERO-90 and the simulated SO-100 in the slice, a smaller grid: Lite0 global and
-# k-means slots, one seed, ACT beside BAKU on Lite0, the blind baseline, 3 rollouts per task and
-# condition. Write it with `manirep profile three-suites --out params.yaml --force`.
+# three-suites: the default profile (every stage for real on a 2-core CPU with no network) with
+# a larger slice: k-means slots beside Lite0 on LIBERO-90 and the simulated SO-100, and LIBERO
+# rolled out under every condition at 3 rollouts per task and condition.
+# Write it with `manirep profile three-suites --out params.yaml --force`.
 render:
   metaworld:
     tasks: [button-press, drawer-open, hammer]
@@ -18,8 +18,7 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
-
-  libero:
+  libero:                     # LIBERO-90 with our scripted experts, swept in sweep.slice (docs/libero.md)
     tasks:
       - k1-put-the-black-bowl-on-the-plate
       - k7-put-the-white-bowl-on-the-plate
@@ -27,14 +26,14 @@ render:
     demos_per_task: 10
     cameras: [agentview]
     resolution: [128, 128]
-    quality: fast
+    quality: fast             # decimated scene meshes and smaller textures, same physics
     segmentation: true
     seed: 0
     max_attempts: 10
     horizon: 300
     chunk_frames: 32
     shard_frames: 512
-  so100:
+  so100:                      # the simulated SO-100 bench, swept in sweep.slice (docs/so100.md)
     tasks: [lift-cube, cube-in-bowl, cube-on-square]
     demos_per_task: 30
     cameras: [side]
@@ -77,11 +76,12 @@ sweep:
   act_encoders: []   # encoders also trained with ACT (train.act) beside BAKU: rows <encoder>+act
   # A second, smaller grid over other suites (each suite in one grid): its own encoders (entries
   # of `encoders:`), seeds and ACT encoders; `suites: []` runs none.
-  slice:
+  slice:    # LIBERO-90 and the simulated SO-100 bench: Lite0 and k-means slots, ACT on Lite0, blind
     suites: [libero, so100]
     encoders: [efficientnet_lite0, kmeans_slots]
     seeds: [0]
     act_encoders: [efficientnet_lite0]
+    act_suites: [libero, so100]
 
 # Slot models pretrained on our rendered demonstrations over Lite0's stride-16 features; each is
 # also an encoder of the same name (its checkpoint is data/models/slots/<name>).
@@ -183,8 +183,9 @@ evaluate:
   threads: 0
   backend: local    # ray: whole waves over `workers` Ray actors (docs/scale-out.md)
   ray_address: ""
-  per_suite:
+  per_suite:        # keys that differ in one suite of sweep.suites or sweep.slice.suites
     libero: {horizon: 300}
+    so100: {episodes_per_task: 2}
 
 # The report: every encoder against a reference, on paired episodes (same task, condition, seeds).
 report:

@@ -21,7 +21,8 @@ encoders:
   efficientnet_lite0: {image_size: 32}
 encode: {batch_size: 16}
 sweep: {suites: [metaworld], encoders: [efficientnet_lite0, dinosaur], seeds: [0], act_encoders: [efficientnet_lite0],
-        slice: {suites: [so100], encoders: [efficientnet_lite0], seeds: [0], act_encoders: []}}
+        slice: {suites: [so100], encoders: [efficientnet_lite0], seeds: [0], act_encoders: [],
+                act_suites: []}}
 train:
   steps: 5
   batch_size: 8
