@@ -15,6 +15,7 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+    workers: 2                # processes rendering at once (the same store for any number)
   libero:                     # LIBERO-90 with our scripted experts, swept in sweep.slice (docs/libero.md)
     tasks:
       - k1-put-the-black-bowl-on-the-plate
@@ -30,6 +31,7 @@ render:
     horizon: 300
     chunk_frames: 32
     shard_frames: 512
+    workers: 2
   so100:                      # the simulated SO-100 bench, swept in sweep.slice (docs/so100.md)
     tasks: [lift-cube, cube-in-bowl, cube-on-square]
     demos_per_task: 30
@@ -42,6 +44,7 @@ render:
     horizon: 300
     chunk_frames: 32
     shard_frames: 512
+    workers: 2
 
 # Suites whose demos come from released recordings instead (`manirep ingest --help`); see the paper profile.
 ingest: {}

@@ -129,9 +129,12 @@ class RenderConfig:
     """Frames per Zarr chunk."""
     shard_frames: int = 512
     """Frames per Zarr shard (one file); a multiple of chunk_frames."""
+    workers: int = 1
+    """Processes rendering demonstrations at once; the store is the same for any number."""
 
     def __post_init__(self) -> None:
-        positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames")
+        positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames",
+                    "workers")  # fmt: skip
         check_positive(self, positive)
         if self.post_success_steps < 0:
             raise InputError(f"post_success_steps must be >= 0, got {self.post_success_steps}")

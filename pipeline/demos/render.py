@@ -3,7 +3,8 @@
 Each demonstration is tried with seeds from `seed_for("demo", base, task, index, attempt)`; a
 failed try is counted and retried with the next attempt's seed. A try runs the expert once without
 rendering (cheap), and only a successful one is replayed with rendering (the episode of a seed is
-bit-identical across runs), so failures never cost render time.
+bit-identical across runs), so failures never cost render time. `workers` processes can render
+demonstrations side by side (render_pool.py).
 Shape legend: L episode length, H, W image size, S state, P proprio, A action.
 """
 
@@ -19,6 +20,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from pipeline.config import RenderConfig
+from pipeline.demos.render_pool import RenderPool
 from pipeline.demos.schema import SCHEMA, demo_arrays
 from pipeline.demos.writer import StoreWriter
 from pipeline.envs.base import SUITES, Env, RenderSettings, require_known
@@ -103,8 +105,8 @@ def render_request(suite: str, cfg: RenderConfig, tasks: tuple[str, ...]) -> dic
     """Everything that determines a demo store's content (its attributes' 'request')."""
     request = to_mapping(cfg)
     request.update(suite=suite, tasks=list(tasks), schema=SCHEMA)
-    request.pop("chunk_frames")
-    request.pop("shard_frames")
+    for layout_only in ("chunk_frames", "shard_frames", "workers"):
+        request.pop(layout_only)
     return request
 
 
@@ -125,6 +127,9 @@ def render_demos(
         scenes: draws and builds the scene of each episode; the clean scene by default.
         overwrite: replace an existing store (only once the new one is complete).
         progress: show a progress bar.
+
+    With `cfg.workers` > 1 the demonstrations are rendered in that many spawned processes (the
+    scene factory is pickled to each) and written in the same order, so the store is the same.
     """
     suite = SUITES.get(suite_name)
     tasks = check_request(suite_name, cfg)
@@ -139,29 +144,39 @@ def render_demos(
     )
     envs = EnvCache(scenes or CleanScene(suite_name, settings))
     done = writer.done()
+    jobs = [(task, task_id, index) for task_id, task in enumerate(tasks)
+            for index in range(cfg.demos_per_task) if (task, index) not in done]  # fmt: skip
+    workers = min(cfg.workers, len(jobs))
     frames_before = writer.frames
-    retries, rendered, entities = 0, 0, {}
+    retries, rendered = 0, 0
     tries: dict[str, tuple[int, int]] = {}
     started = time.perf_counter()
     bar = tqdm(total=len(tasks) * cfg.demos_per_task, initial=len(done), unit="demo",
                desc=f"render {suite_name}", disable=not progress)  # fmt: skip
+    keys = [(task, envs.scenes.draw(task, seed_for("demo", cfg.seed, task, 0))) for task in tasks]
+    entities: dict[str, list[str]] = {}
+    pool = None
     try:
-        for task_id, task in enumerate(tasks):
-            for index in range(cfg.demos_per_task):
-                if (task, index) in done:
-                    continue
-                row, episode, failed = _one_demo(envs, task, task_id, index, cfg)
+        pool = RenderPool(envs.scenes, _one_demo, workers) if workers > 1 else None
+        demos = pool.demos(jobs, cfg) if pool else (_one_demo(envs, *job, cfg) for job in jobs)
+        for task, key in zip(tasks, keys, strict=True):
+            for _ in range(sum(job[0] == task for job in jobs)):
+                row, episode, failed = next(demos)
                 writer.add_episode(row, episode)
                 retries, rendered = retries + failed, rendered + 1
                 ok, n = tries.get(task, (0, 0))
                 tries[task] = (ok + 1, n + failed + 1)
                 bar.update(1)
                 bar.set_postfix(task=task, retries=retries)
-            env = envs.get(task, envs.scenes.draw(task, seed_for("demo", cfg.seed, task, 0)))
-            entities[task] = list(env.entities)
+            if not pool:  # the task's env is still in the cache
+                entities[task] = list(envs.get(*key).entities)
+        if pool:
+            entities = dict(zip(tasks, pool.entities(keys), strict=True))
     finally:
         bar.close()
         envs.close()
+        if pool:
+            pool.close()
     seconds = time.perf_counter() - started
     frames = writer.frames - frames_before
     instructions = {row["task"]: row["instruction"] for row in writer.rows}

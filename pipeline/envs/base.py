@@ -130,5 +130,15 @@ class Suite:
         """Whether the render stage can make demonstrations of `task`."""
         return self.experts is None or task in self.experts()
 
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        """Pickled by name: another process looks the suite up in its own registry."""
+        return _registered_suite, (self.name,)
+
+
+def _registered_suite(name: str) -> Suite:
+    import pipeline.envs  # noqa: F401  (registers every suite)
+
+    return SUITES.get(name)
+
 
 SUITES: Registry[Suite] = Registry("suite")

@@ -21,6 +21,7 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+    workers: 2                # processes rendering at once (the same store for any number)
 
 # Suites whose demos come from released recordings instead (`manirep ingest --help`); see the paper profile.
 ingest: {}

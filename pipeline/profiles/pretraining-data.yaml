@@ -23,6 +23,7 @@ render:
     pool: train
     chunk_frames: 32
     shard_frames: 512
+    workers: 2                # processes rendering at once (the same store for any number)
 # LIBERO-90's released demonstrations (<task>_demo.hdf5), each recorded state re-rendered
 ingest:
   libero:
