@@ -57,4 +57,3 @@ class RenderPool:
     def close(self) -> None:
         self._pool.terminate()
         self._pool.join()
-
