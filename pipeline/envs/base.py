@@ -136,8 +136,8 @@ class Suite:
 
 
 def _registered_suite(name: str) -> Suite:
-    import pipeline.envs  # noqa: F401  (registers every suite)
-
+    """The suite registered as `name` (importing this module ran pipeline/envs/__init__.py, which
+    registers every suite)."""
     return SUITES.get(name)
 
 
