@@ -20,8 +20,8 @@ from pipeline.config import RenderConfig
 from pipeline.demos.render import render_demos
 
 CFGS = {
-    "metaworld": RenderConfig(tasks=("button-press", "drawer-open"), demos_per_task=4,
-                              cameras=("corner2",), quality="light"),
+    "metaworld": RenderConfig(tasks=("button-press", "drawer-open", "hammer"), demos_per_task=10,
+                              cameras=("corner2",), quality="light"),  # the default's
     "libero": RenderConfig(tasks=("k1-put-the-black-bowl-on-the-plate",
                                   "k7-put-the-white-bowl-on-the-plate"), demos_per_task=3,
                            cameras=("agentview",), quality="fast", horizon=300),
