@@ -81,6 +81,10 @@ class SlotArch:
     """MLP decoder hidden width (paper: 768, 3 layers) / SlotMixer width (paper: 512)."""
     decoder_layers: int = 2
     """Hidden layers of the MLP decoder (paper: 3)."""
+    decoder_top_k: int = 0
+    """MLP decoder: decode each patch from its `decoder_top_k` slots of largest grouping mask
+    only (FT-DINOSAUR's top-k decoding, 3 of 7 slots there), so the decoder's masks cannot leave
+    the grouping's; 0 decodes every slot everywhere (DINOSAUR, VIDEOSAUR)."""
     predictor_layers: int = 1
     """VIDEOSAUR transformer predictor blocks (paper: 1)."""
     predictor_hidden: int = 512
@@ -159,6 +163,12 @@ class SlotArch:
             named = [k for k, v in video_only.items() if v]
             raise InputError(f"{named} set VIDEOSAUR's frame-to-frame grouping and decoder; "
                              f"model {self.model!r} has neither")  # fmt: skip
+        if not 0 <= self.decoder_top_k <= self.n_slots:
+            raise InputError(f"decoder_top_k must be in [0, n_slots={self.n_slots}] (0: every "
+                             f"slot), got {self.decoder_top_k}")  # fmt: skip
+        if self.decoder_top_k and self.model == "videosaur" and self.decoder != "mlp":
+            raise InputError(f"decoder_top_k selects slots of the MLP decoder; VIDEOSAUR's "
+                             f"decoder here is {self.decoder!r} (set decoder: mlp)")  # fmt: skip
         if self.model == "dinosaur" and self.decoder == "slotmixer":
             raise InputError("decoder 'slotmixer' is VIDEOSAUR's; dinosaur takes 'auto' or 'mlp'")
         if self.predictor_norm and self.model != "videosaur":
@@ -298,6 +308,9 @@ class PretrainConfig(SlotArch):
     move the scene around the image so slots cannot bind to fixed regions (see augment.py)."""
     crop_min_scale: float = 0.6
     """Smallest crop side as a fraction of the frame's shorter side."""
+    crop_flip: bool = False
+    """Mirror each crop view left to right on a fair coin (drawn per view, the boxes unchanged):
+    with a fixed camera the table and walls then sit on either side of the image."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -334,6 +347,8 @@ class PretrainConfig(SlotArch):
                 f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
                 f"and {self.crop_min_scale}"
             )
+        if self.crop_flip and not self.crop_views:
+            raise InputError("crop_flip mirrors crop views: set crop_views > 0 as well")
         if not self.backbone_final_norm and self.backbone not in VITS:
             raise InputError(f"backbone_final_norm: false is for the ViTs {list(VITS)}; "
                              f"{self.backbone} has no final norm")  # fmt: skip

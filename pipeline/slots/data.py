@@ -28,7 +28,7 @@ from torch import nn
 from pipeline.encoders.preprocess import Preprocess
 from pipeline.errors import InputError, UnknownNameError
 from pipeline.integrity import has_checksums, load_checked_npy, write_npy_checksums
-from pipeline.slots.augment import CropViews, crop
+from pipeline.slots.augment import CropViews
 
 
 class VideoSource(Protocol):
@@ -420,9 +420,9 @@ class FeatureCache:
                         part = slice(int(start), int(min(start + batch, first + length)))
                         frames = source.frames(part)
                         for view in range(crops.count):
-                            box = crops.box(index, episode, view, *frames.shape[1:3])
                             rows = slice(at + part.start, at + part.stop)
-                            out[view, rows] = backbone(crop(frames, box)).numpy()
+                            seen = crops.view(frames, index, episode, view)
+                            out[view, rows] = backbone(seen).numpy()
                         bar.update((part.stop - part.start) * crops.count)
                 at += int(source.lengths.sum())
         bar.close()

@@ -11,29 +11,54 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from pipeline.errors import InputError
 from pipeline.slots.config import Layout, SlotArch
 from pipeline.slots.slot_attention import MLP, SlotAttention, build_initializer, kmeans_init
 
 
+def top_k_logits(alpha: torch.Tensor, grouping: torch.Tensor, k: int) -> torch.Tensor:
+    """(B, K, N) alpha logits -> the same with every slot outside each patch's `k` largest
+    grouping masks at -inf (FT-DINOSAUR's top-k decoding: a patch is decoded from those slots
+    only, so the decoder's masks stay inside the grouping's). No gradient through the choice."""
+    chosen = grouping.detach().topk(k, dim=1).indices  # (B, k, N)
+    keep = torch.zeros_like(alpha, dtype=torch.bool).scatter_(1, chosen, True)
+    return alpha.masked_fill(~keep, float("-inf"))
+
+
 class MLPDecoder(nn.Module):
-    """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded everywhere."""
+    """(B, K, S) -> reconstruction (B, N, D), masks (B, K, N): each slot decoded everywhere, or,
+    with `top_k` and the grouping masks, at the patches where it is among the top k."""
 
     def __init__(
-        self, slot_dim: int, out_dim: int, hidden: tuple[int, ...], n_patches: int
+        self,
+        slot_dim: int,
+        out_dim: int,
+        hidden: tuple[int, ...],
+        n_patches: int,
+        top_k: int = 0,
     ) -> None:
         super().__init__()
-        self.out_dim = out_dim
+        self.out_dim, self.top_k = out_dim, top_k
         self.mlp = MLP(slot_dim, out_dim + 1, hidden)
         self.pos_emb = nn.Parameter(torch.randn(1, 1, n_patches, slot_dim) * slot_dim**-0.5)
 
-    def forward(self, slots: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(
+        self, slots: torch.Tensor, grouping: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
+        """(B, K, S) slots [, (B, K, N) grouping masks, needed with `top_k`] -> reconstruction,
+        masks."""
         # The first Linear of (slot + pos) is Linear(slot) + W pos: no (B, K, N, S) sum is built.
         first, rest = self.mlp.layers[0], self.mlp.layers[1:]
         x = first(slots)[:, :, None, :] + nn.functional.linear(
             self.pos_emb, first.weight
         )  # (B, K, N, H)
         recons, alpha = rest(x).split((self.out_dim, 1), dim=-1)
-        masks = alpha.squeeze(-1).softmax(dim=1)  # (B, K, N), sums to one over slots
+        logits = alpha.squeeze(-1)  # (B, K, N)
+        if self.top_k:
+            if grouping is None:
+                raise InputError("top-k decoding needs the grouping masks")
+            logits = top_k_logits(logits, grouping, self.top_k)
+        masks = logits.softmax(dim=1)  # (B, K, N), sums to one over slots
         recon = torch.einsum("bkn,bknd->bnd", masks, recons)
         return {"reconstruction": recon, "masks": masks}
 
@@ -110,7 +135,7 @@ class Dinosaur(SlotModel):
         super().__init__(cfg, feat_dim, n_patches)
         self.initializer, self.project, self.grouper = grouping(cfg, feat_dim, layout or Layout())
         hidden = (cfg.decoder_hidden,) * cfg.decoder_layers
-        self.decoder = MLPDecoder(cfg.slot_dim, feat_dim, hidden, n_patches)
+        self.decoder = MLPDecoder(cfg.slot_dim, feat_dim, hidden, n_patches, cfg.decoder_top_k)
 
     def group(
         self,
@@ -134,7 +159,7 @@ class Dinosaur(SlotModel):
         """(B, N, D) raw -> slots, grouping masks, decoder masks (B, K, N), reconstruction and its
         target (the normalised features, (B, N, D))."""
         out = self.group(features, generator=generator)
-        dec = self.decoder(out["slots"])
+        dec = self.decoder(out["slots"], out["masks"])
         return {
             **out,
             "decoder_masks": dec["masks"],

@@ -179,7 +179,8 @@ def held_out_scorer(
     sources: list[VideoSource],
     picks: list[Pick],
 ) -> Callable[[torch.nn.Module], dict[str, float]] | None:
-    """model -> {fg_ari, mbo} of its decoder masks on the picked held-out frames (None if none)."""
+    """model -> {fg_ari, mbo} of its decoder masks and {grouping_fg_ari, grouping_mbo} of its
+    grouping masks on the picked held-out frames (None if none)."""
     if not picks:
         return None
     _, _, truth_ids = held_out_truth(sources, picks, backbone.preprocess)
@@ -187,9 +188,11 @@ def held_out_scorer(
     size, grid = backbone.preprocess.crop, backbone.grid
 
     def score(model: torch.nn.Module) -> dict[str, float]:
-        decoder, _ = _learned_masks(model, cfg, cache, picks)
+        decoder, grouping = _learned_masks(model, cfg, cache, picks)
         scores = entity_scores(hard_labels(upsample_masks(decoder, grid, size)), truth)
-        return {"fg_ari": scores["fg_ari"], "mbo": scores["mbo"]}
+        by_group = entity_scores(hard_labels(upsample_masks(grouping, grid, size)), truth)
+        return {"fg_ari": scores["fg_ari"], "mbo": scores["mbo"],
+                "grouping_fg_ari": by_group["fg_ari"], "grouping_mbo": by_group["mbo"]}  # fmt: skip
 
     return score
 
@@ -204,7 +207,7 @@ def input_view(frames: np.ndarray, preprocess: Any) -> np.ndarray:
     return ((x * std + mean).clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).numpy()
 
 
-SCORE_KEYS = ("fg_ari", "mbo")
+SCORE_KEYS = ("fg_ari", "mbo", "grouping_fg_ari", "grouping_mbo")
 
 
 def write_segmentation(
@@ -218,9 +221,10 @@ def write_segmentation(
 
 def write_curve(curve: list[dict[str, float]], out: Path) -> None:
     """`loss.csv` / `loss.json` (training rows) and, when scored, `scores.csv` / `scores.json`
-    (step, held-out FG-ARI and mBO) for `dvc plots`."""
+    (step, held-out FG-ARI and mBO of the decoder and the grouping masks) for `dvc plots`."""
     losses = [{k: v for k, v in row.items() if k not in SCORE_KEYS} for row in curve]
-    scores = [{k: row[k] for k in ("step", *SCORE_KEYS)} for row in curve if "fg_ari" in row]
+    scores = [{k: row[k] for k in ("step", *SCORE_KEYS) if k in row} for row in curve
+              if "fg_ari" in row]  # fmt: skip
     _write_rows(losses, out / "loss")
     if scores:
         _write_rows(scores, out / "scores")
@@ -324,7 +328,7 @@ def pretrain(
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size,
                               final_norm=cfg.backbone_final_norm,
                               keys=cfg.sim_target == "keys")  # fmt: skip
-    crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed)
+    crops = CropViews(cfg.crop_views, cfg.crop_min_scale, cfg.seed, cfg.crop_flip)
     folder = cache_dir or out.parent / ".feature-cache"
     if not dist.main:
         dist.barrier()  # rank 0 builds the feature cache; the others then read it

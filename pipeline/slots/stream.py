@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from pipeline.errors import InputError
-from pipeline.slots.augment import CropViews, crop
+from pipeline.slots.augment import CropViews
 from pipeline.slots.config import FEATURE_CACHE
 from pipeline.slots.data import ClipSampler, FeatureBackbone, FeatureCache, VideoSource
 
@@ -137,9 +137,7 @@ class StreamedFeatures:
         if view == 0 or self.crops is None:
             return frames
         episode = int(np.searchsorted(self.episode_starts, first, side="right")) - 1
-        h, w = frames.shape[1:3]
-        box = self.crops.box(s, episode - int(self.first_episode[s]), view - 1, h, w)
-        return crop(frames, box)
+        return self.crops.view(frames, s, episode - int(self.first_episode[s]), view - 1)
 
     def _forward(
         self, x: torch.Tensor, out: np.ndarray, done: int, flush: bool

@@ -199,7 +199,7 @@ class Videosaur(SlotModel):
         renderer = (cfg.renderer_hidden,) * 3 if cfg.renderer_hidden else None
         if cfg.decoder == "mlp":
             hidden = (cfg.decoder_hidden,) * cfg.decoder_layers
-            self.decoder = MLPDecoder(s, out_dim, hidden, n_patches)
+            self.decoder = MLPDecoder(s, out_dim, hidden, n_patches, cfg.decoder_top_k)
         elif cfg.decoder in ("auto", "slotmixer"):
             self.decoder = SlotMixerDecoder(
                 s, out_dim, s, n_patches, cfg.allocator_layers, cfg.predictor_heads,
@@ -241,7 +241,13 @@ class Videosaur(SlotModel):
             state = out["predicted"]
         slots = torch.stack([s["slots"] for s in steps], 1)
         b, t, k, s = slots.shape
-        dec = self.decoder(slots.reshape(b * t, k, s))
+        masks = torch.stack([s["masks"] for s in steps], 1)  # (B, T, K, N)
+        grouping = masks.reshape(b * t, k, -1)
+        dec = (
+            self.decoder(slots.reshape(b * t, k, s), grouping)
+            if isinstance(self.decoder, MLPDecoder)
+            else self.decoder(slots.reshape(b * t, k, s))
+        )
         recon, logits = (
             dec["reconstruction"]
             .reshape(b, t, self.n_patches, -1)
@@ -249,7 +255,7 @@ class Videosaur(SlotModel):
         )
         return {
             "slots": slots,
-            "masks": torch.stack([s["masks"] for s in steps], 1),
+            "masks": masks,
             "decoder_masks": dec["masks"].reshape(b, t, k, -1),
             "reconstruction": recon,
             "affinity_logits": logits,

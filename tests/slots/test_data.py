@@ -75,6 +75,30 @@ def test_crop_views_are_cached_per_episode_and_sampled(tiny_store, backbone, tmp
         CropViews(1, 0.0)
 
 
+def test_flipped_crop_views_mirror_some_views_and_keep_the_boxes(tiny_store, backbone, tmp_path):
+    from pipeline.slots.augment import CropViews, crop
+
+    plain, flipped = CropViews(6, 0.5, seed=0), CropViews(6, 0.5, seed=0, flip=True)
+    frames = DemoSource(tiny_store, "corner2").frames(slice(0, 2))
+    shape = frames.shape[1:3]
+    assert all(plain.box(0, 0, v, *shape) == flipped.box(0, 0, v, *shape) for v in range(6))
+    mirrored = [flipped.mirrored(0, 0, v) for v in range(6)]
+    assert any(mirrored) and not all(mirrored)
+    assert not any(plain.mirrored(0, 0, v) for v in range(6))
+    for v in range(6):
+        cropped = crop(frames, plain.box(0, 0, v, *shape))
+        seen = flipped.view(frames, 0, 0, v)
+        np.testing.assert_array_equal(seen, cropped[:, :, ::-1] if mirrored[v] else cropped)
+    assert plain.describe() != flipped.describe() == {**plain.describe(), "flip": True}
+    sources = [DemoSource(tiny_store, "corner2")]
+    cache = FeatureCache.build(sources, backbone, tmp_path, batch=16, progress=False,
+                               crops=CropViews(2, 0.5, 0, True))  # fmt: skip
+    other = FeatureCache.build(sources, backbone, tmp_path, batch=16, progress=False,
+                               crops=CropViews(2, 0.5, 0))  # fmt: skip
+    assert len(list(tmp_path.glob("*-views-*.npy"))) == 2  # a flipped cache of its own
+    assert cache.views.shape == other.views.shape
+
+
 def test_an_interrupted_cache_write_leaves_no_cache(tmp_path):
     npy = tmp_path / "features.npy"
     with pytest.raises(KeyboardInterrupt):

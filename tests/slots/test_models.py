@@ -313,6 +313,10 @@ def test_straight_through_reaches_learned_queries(features):
         ({"backbone": "dino_vitb16", "feature_stride": 14}, "feature_stride in \\[16\\]"),
         ({"model": "videosaur", "sim_threshold": 1.5}, "in \\[-1, 1\\]"),
         ({"model": "dinosaur", "sim_threshold": 0.0}, "has neither"),
+        ({"n_slots": 4, "decoder_top_k": 5}, "decoder_top_k must be in \\[0, n_slots=4\\]"),
+        ({"decoder_top_k": -1}, "decoder_top_k"),
+        ({"model": "videosaur", "decoder_top_k": 2}, "set decoder: mlp"),
+        ({"crop_flip": True}, "set crop_views > 0"),
     ],
 )
 def test_config_refuses_bad_values(bad, match):
@@ -373,3 +377,31 @@ def test_dinosaur_with_kmeans_init_trains_and_refuses_what_it_cannot_do(features
         small("videosaur", init="kmeans", feature_dim=S)
     with pytest.raises(InputError, match="feature_dim"):
         small("dinosaur", init="kmeans")
+
+
+@pytest.mark.parametrize("model", ["dinosaur", "videosaur-mlp"])
+def test_top_k_decoding_keeps_the_decoder_masks_inside_the_grouping_top_k(model):
+    torch.manual_seed(0)
+    net = build_model(small(model, decoder_top_k=2), D, N)
+    x = torch.randn(B, 2, N, D) if model.startswith("videosaur") else torch.randn(B, N, D)
+    out = net(x)
+    grouping, decoder = out["masks"], out["decoder_masks"]  # (.., K, N)
+    chosen = grouping.topk(2, dim=-2).indices
+    inside = torch.zeros_like(decoder, dtype=torch.bool).scatter_(-2, chosen, True)
+    assert torch.all(decoder[~inside] == 0)
+    assert torch.all(decoder[inside] > 0)
+    torch.testing.assert_close(decoder.sum(-2), torch.ones_like(decoder.sum(-2)))
+    loss, _ = net.loss(x[:, None] if model == "dinosaur" else x)
+    loss.backward()
+    assert net.decoder.mlp.layers[0].weight.grad.abs().sum() > 0
+
+
+def test_top_k_of_every_slot_decodes_as_without_top_k(features):
+    torch.manual_seed(0)
+    full = build_model(small("dinosaur"), D, N)
+    every = build_model(small("dinosaur", decoder_top_k=K), D, N)
+    every.load_state_dict(full.state_dict())
+    g = torch.Generator().manual_seed(1)
+    a, b = full(features, generator=g), every(features, generator=torch.Generator().manual_seed(1))
+    torch.testing.assert_close(a["reconstruction"], b["reconstruction"])
+    torch.testing.assert_close(a["decoder_masks"], b["decoder_masks"])

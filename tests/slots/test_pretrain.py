@@ -124,7 +124,11 @@ def test_scores_in_the_curve_leave_the_training_unchanged(tiny_store, tmp_path, 
     scores = json.loads((tmp_path / "every2" / "scores.json").read_text())
     assert [row["step"] for row in scores] == [2, 4]
     assert scores[-1]["mbo"] == pytest.approx(metrics["learned"]["mbo"], abs=1e-4)
-    assert (tmp_path / "every2" / "scores.csv").read_text().splitlines()[0] == "step,fg_ari,mbo"
+    assert scores[-1]["grouping_mbo"] == pytest.approx(
+        metrics["learned_grouping"]["mbo"], abs=1e-4
+    )
+    header = (tmp_path / "every2" / "scores.csv").read_text().splitlines()[0]
+    assert header == "step,fg_ari,mbo,grouping_fg_ari,grouping_mbo"
 
 
 def test_score_every_must_be_a_multiple_of_log_every():
