@@ -242,12 +242,11 @@ class Videosaur(SlotModel):
         slots = torch.stack([s["slots"] for s in steps], 1)
         b, t, k, s = slots.shape
         masks = torch.stack([s["masks"] for s in steps], 1)  # (B, T, K, N)
-        grouping = masks.reshape(b * t, k, -1)
-        dec = (
-            self.decoder(slots.reshape(b * t, k, s), grouping)
-            if isinstance(self.decoder, MLPDecoder)
-            else self.decoder(slots.reshape(b * t, k, s))
-        )
+        flat = slots.reshape(b * t, k, s)
+        if isinstance(self.decoder, MLPDecoder):  # top-k decoding reads the grouping masks
+            dec = self.decoder(flat, masks.reshape(b * t, k, -1))
+        else:
+            dec = self.decoder(flat)
         recon, logits = (
             dec["reconstruction"]
             .reshape(b, t, self.n_patches, -1)
