@@ -493,10 +493,11 @@ stages:
       - data/plots/template.html
 
   pretrain:
-    foreach: ${pretrain}
+    foreach: ${pretrain}   # each section names `suite` and `views` (the suite: no extra video)
     do:
       cmd: >-
         python stages/pretrain.py --name ${key} --demos data/demos/${item.suite}
+        --views data/demos/${item.views}
         --out data/models/slots/${key} --metrics data/metrics/pretrain/${key}.json
         --cache data/cache/slots
       deps:
@@ -522,6 +523,7 @@ stages:
         - pipeline/registry.py
         - pipeline/storage.py
         - data/demos/${item.suite}
+        - data/demos/${item.views}   # extra video (`views`); the suite's store again when none
       params:
         - pretrain.${key}
       outs:

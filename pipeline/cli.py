@@ -71,7 +71,9 @@ def write_metrics(path: Path | None, metrics: dict[str, Any]) -> None:
 @clear_errors
 def render(
     suite: Annotated[
-        str, typer.Option(help="Suite whose `render.<suite>` section to use.")
+        str,
+        typer.Option(help="The `render.<name>` section to use: a suite, or a store of extra "
+                     "video whose section names its `suite:`."),
     ] = "metaworld",
     params: ParamsOption = Path("params.yaml"),
     out: Annotated[
@@ -97,15 +99,16 @@ def render(
     from pipeline.envs import SUITES
 
     cfg = load_params(params).render
-    SUITES.get(suite)
     from pipeline.demos.render import check_request
 
     if suite not in cfg:
         raise InputError(f"{params} has no render.{suite} section; it has {sorted(cfg)}")
+    section, simulator = cfg[suite], cfg[suite].suite or suite
+    SUITES.get(simulator)
     out = out or Path("data/demos") / suite
-    check_request(suite, cfg[suite])  # unknown tasks and cameras fail before any env is built
+    check_request(simulator, section)  # unknown tasks and cameras fail before any env is built
     summary = render_demos(
-        suite, cfg[suite], out, scenes_for(suite, cfg[suite]), overwrite, progress
+        simulator, section, out, scenes_for(simulator, section), overwrite, progress
     )
     sheets = write_contact_sheets(DemoStore(out), previews or Path("data/previews") / suite)
     typer.echo(
@@ -626,6 +629,12 @@ def pretrain(
         typer.Option(help="Demo store used when the section lists no sources "
                      "[default: data/demos/<pretrain.<name>.suite>]."),
     ] = None,
+    views: Annotated[
+        Path | None,
+        typer.Option(help="Store of extra video mixed in beside the demos, one source per camera "
+                     "[default: data/demos/<pretrain.<name>.views>, none when it is unset or "
+                     "the suite].")
+    ] = None,
     out: Annotated[
         Path | None, typer.Option(help="Checkpoint folder [default: data/models/slots/<name>].")
     ] = None,
@@ -653,7 +662,9 @@ def pretrain(
             raise InputError(f"pretrain.{name} has no `sources` and no `suite`: set one, or "
                              "pass --demos")  # fmt: skip
         demos = Path("data/demos") / cfg.suite
-    result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress, dist)
+    if views is None and not cfg.sources and cfg.views not in ("", cfg.suite):
+        views = Path("data/demos") / cfg.views
+    result = run(cfg, out or Path("data/models/slots") / name, demos, cache, progress, dist, views)
     if not dist.main:
         return
     learned, kmeans = result.get("learned", {}), result.get("kmeans", {})

@@ -131,6 +131,10 @@ class RenderConfig:
     """Frames per Zarr shard (one file); a multiple of chunk_frames."""
     workers: int = 1
     """Processes rendering demonstrations at once; the store is the same for any number."""
+    suite: str = ""
+    """The simulator when the section's key names something else: a store of extra video for
+    slot pretraining (`pretrain.<name>.views`), e.g. `metaworld_views` with `suite: metaworld`.
+    Empty: the key is the suite."""
 
     def __post_init__(self) -> None:
         positive = ("demos_per_task", "max_attempts", "horizon", "chunk_frames", "shard_frames",
@@ -454,6 +458,20 @@ class Params:
                 "have no render or ingest "
                 f"section; render has {sorted(self.render)}, ingest {sorted(self.ingest)}"
             )
+        self._check_views()
+
+    def _check_views(self) -> None:
+        """Stores of extra video (render sections with another `suite:`) train slot models only;
+        each `pretrain.<name>.views` names a render section."""
+        renamed = {key for key, r in self.render.items() if r.suite not in ("", key)}
+        swept = sorted(renamed & set(self.sweep.all_suites))
+        if swept:
+            raise InputError(f"render sections {swept} set another `suite:` (extra video for slot "
+                             "pretraining): they cannot be swept as policy suites")  # fmt: skip
+        for name, c in self.pretrain.items():
+            if c.views not in ("", c.suite) and c.views not in self.render:
+                raise InputError(f"pretrain.{name}.views {c.views!r} is not a render section; "
+                                 f"render has {sorted(self.render)}")  # fmt: skip
 
     def for_suite(self, suite: str | None = None) -> Params:
         """These params as one suite's stages see them: `suite` (default: the first of

@@ -86,7 +86,11 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "Running stage 'evaluate@metaworld-efficientnet_lite0-0'" in first
     assert "Running stage 'evaluate_blind@metaworld-0'" in first
     assert (repo / "data/eval/metaworld/efficientnet_lite0/0/episodes.parquet").is_file()
+    assert "Running stage 'render@metaworld_views'" in first  # the slot model's extra video
+    assert not (repo / "data/features/metaworld_views").exists(), "views are never encoded"
     assert "Running stage 'pretrain@dinosaur'" in first
+    mixture = json.loads((repo / "data/metrics/pretrain/dinosaur.json").read_text())["sources"]
+    assert mixture == ["metaworld/corner2", "metaworld_views/corner", "metaworld_views/topview"]
     assert "Running stage 'encode_slots@metaworld-dinosaur'" in first
     assert "Running stage 'evaluate@metaworld-dinosaur-0'" in first
     for stage in ("render@so100", "encode_slice@so100-efficientnet_lite0",
@@ -123,6 +127,7 @@ def test_dvc_repro_tiny_profile(tmp_path):
     assert "render.metaworld.demos_per_task" in run(dvc + ["params", "diff"], repo)
     third = run(dvc + ["repro"], repo)
     assert "Running stage 'render@metaworld'" in third
+    assert "Running stage 'render@metaworld_views'" not in third, "views have their own section"
     assert "Running stage 'encode@metaworld-efficientnet_lite0'" in third
 
     changed["encoders"]["efficientnet_lite0"]["dtype"] = "bfloat16"

@@ -66,6 +66,7 @@ pretrain:
   dinosaur:
     model: dinosaur
     suite: libero             # trained on the LIBERO demos
+    views: libero             # no extra video: the demos alone
     image_size: 160
     n_slots: 8
     target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
@@ -81,6 +82,7 @@ pretrain:
   videosaur:
     model: videosaur
     suite: libero
+    views: libero             # no extra video: the demos alone
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here

@@ -83,6 +83,7 @@ pretrain:
   dinosaur_star:
     model: dinosaur
     suite: metaworld          # trained on this suite's demos
+    views: metaworld          # no extra video: the demos alone
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     target_norm: none            # and group and reconstruct its raw features
@@ -108,6 +109,7 @@ pretrain:
   videosaur_star:
     model: videosaur
     suite: metaworld          # trained on this suite's demos
+    views: metaworld          # no extra video: the demos alone
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm
     target_norm: none            # and group and reconstruct its raw features

@@ -64,6 +64,7 @@ sweep:
 pretrain:
   videosaur_bridge: &videosaur
     suite: metaworld          # not read with `sources` (dvc.yaml names a suite per slot model)
+    views: metaworld          # no extra video: the demos alone
     model: videosaur
     backbone: dinov2_vitb14
     backbone_final_norm: false   # DINOSAUR / VIDEOSAUR read the last block, before the final norm

@@ -92,6 +92,7 @@ pretrain:
   videosaur:
     model: videosaur
     suite: metaworld          # trained on this suite's demos
+    views: metaworld          # no extra video: the demos alone
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
@@ -120,6 +121,7 @@ pretrain:
   # dinosaur:
   #   model: dinosaur
   #   suite: metaworld          # trained on this suite's demos
+  #   views: metaworld          # no extra video: the demos alone
   #   image_size: 160
   #   n_slots: 8
   #   target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule

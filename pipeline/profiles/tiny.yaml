@@ -8,6 +8,15 @@ render:
     resolution: [32, 32]
     chunk_frames: 16
     shard_frames: 64
+  metaworld_views:            # extra video for the slot model only (pretrain.dinosaur.views)
+    suite: metaworld
+    tasks: [drawer-close]
+    demos_per_task: 1
+    cameras: [corner, topview]
+    resolution: [32, 32]
+    segmentation: false
+    chunk_frames: 16
+    shard_frames: 64
   so100:
     tasks: [lift-cube]
     demos_per_task: 1
@@ -48,6 +57,7 @@ pretrain:
   dinosaur:
     model: dinosaur
     suite: metaworld          # trained on this suite's demos
+    views: metaworld_views    # and each camera of this store at views_weight
     image_size: 64
     n_slots: 4
     target_norm: patch

@@ -229,6 +229,14 @@ class PretrainConfig(SlotArch):
     suite: str = ""
     """With no `sources`: the suite whose demo store (data/demos/<suite>) the pretrain stage
     trains on; params.yaml must name it (dvc.yaml's pretrain stage depends on that store)."""
+    views: str = ""
+    """A render section of extra video mixed in beside the suite's demos (with no `sources`):
+    other tasks and cameras than the policies see, e.g. `metaworld_views`. Each of its cameras is
+    one source at `views_weight`, the demos keep weight 1; render it with `segmentation: false`
+    so only the demos' frames are scored. Empty or the suite itself: the demos alone. dvc.yaml's
+    pretrain stage depends on data/demos/<views>, so params.yaml names it in every section."""
+    views_weight: float = 0.5
+    """Mixture weight of each camera of the `views` store."""
     holdout_fraction: float = 0.2
     """Fraction of each source's episodes held out for evaluation (masks, metrics)."""
     eval_frames: int = 96
@@ -347,6 +355,11 @@ class PretrainConfig(SlotArch):
                 f"crop_views must be >= 0 and crop_min_scale in (0, 1], got {self.crop_views} "
                 f"and {self.crop_min_scale}"
             )
+        if self.views_weight <= 0:
+            raise InputError(f"views_weight must be positive, got {self.views_weight}")
+        if self.sources and self.views not in ("", self.suite):
+            raise InputError(f"`sources` lists the whole training mixture; views {self.views!r} "
+                             "would be ignored: drop it (or set it to the suite) or drop sources")
         if self.crop_flip and not self.crop_views:
             raise InputError("crop_flip mirrors crop views: set crop_views > 0 as well")
         if not self.backbone_final_norm and self.backbone not in VITS:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.demos.reader import DemoStore
 from pipeline.errors import InputError
 from pipeline.precision import precision_record, use_bf16
 from pipeline.scale.distributed import Dist
@@ -63,15 +64,23 @@ from pipeline.slots.train import train
 GALLERY_ROWS = 6
 
 
-def open_sources(cfg: PretrainConfig, demos: Path | None) -> tuple[list[VideoSource], list[float]]:
-    """The configured mixture, or the one demo store `demos` when `cfg.sources` is empty."""
-    if not cfg.sources:
-        if demos is None:
-            raise InputError("pretrain has no sources: list them under `sources:` or pass --demos")
-        return [open_source(demos, "demos")], [1.0]
-    return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [
-        s.weight for s in cfg.sources
-    ]
+def open_sources(
+    cfg: PretrainConfig, demos: Path | None, views: Path | None = None
+) -> tuple[list[VideoSource], list[float]]:
+    """The configured mixture, or the one demo store `demos` when `cfg.sources` is empty, with
+    each camera of the `views` store beside it at `cfg.views_weight` (none when it is `demos`)."""
+    if cfg.sources:
+        return [open_source(s.path, s.format, s.camera) for s in cfg.sources], [
+            s.weight for s in cfg.sources
+        ]
+    if demos is None:
+        raise InputError("pretrain has no sources: list them under `sources:` or pass --demos")
+    sources, weights = [open_source(demos, "demos")], [1.0]
+    if views is not None and views.resolve() != demos.resolve():
+        for camera in DemoStore(views).cameras:
+            sources.append(open_source(views, "demos", camera))
+            weights.append(cfg.views_weight)
+    return sources, weights
 
 
 Pick = tuple[int, int, int, int]
@@ -316,15 +325,17 @@ def pretrain(
     cache_dir: Path | None = None,
     progress: bool = True,
     dist: Dist = Dist(),
+    views: Path | None = None,
 ) -> dict[str, Any]:
     """Run the whole job into the folder `out`; returns the metrics (on rank 0; {} on the other
-    ranks under torchrun, which train alongside and write nothing)."""
+    ranks under torchrun, which train alongside and write nothing). `views`: the store of extra
+    video (`cfg.views`) mixed in beside `demos`."""
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     bf16 = use_bf16(cfg.bf16, dist.device, "slot pretraining")
     precision = precision_record(cfg.bf16, bf16, dist.device)
     cfg = dataclasses.replace(cfg, bf16=bf16)  # the run, its resume key and its config: what ran
-    sources, weights = open_sources(cfg, demos)
+    sources, weights = open_sources(cfg, demos, views)
     backbone = build_backbone(cfg.backbone, cfg.feature_stride, cfg.image_size,
                               final_norm=cfg.backbone_final_norm,
                               keys=cfg.sim_target == "keys")  # fmt: skip
