@@ -19,6 +19,26 @@ render:
     chunk_frames: 32
     shard_frames: 512
     workers: 2                # processes rendering at once (the same store for any number)
+  # Extra video for slot pretraining only (pretrain.<name>.views), never encoded for a policy:
+  # 12 other tasks seen from 4 other cameras, so slots cannot bind to fixed image regions.
+  metaworld_views:
+    suite: metaworld
+    tasks: [door-open, drawer-close, window-open, button-press-topdown, push, pick-place,
+            faucet-open, coffee-button, plate-slide, basketball, lever-pull, dial-turn]
+    demos_per_task: 5
+    cameras: [corner, corner3, corner4, topview]
+    resolution: [128, 128]
+    quality: light
+    segmentation: false       # only the policies' own frames are scored
+    seed: 1
+    max_attempts: 10
+    horizon: 500
+    post_success_steps: 0
+    condition: id
+    pool: train
+    chunk_frames: 32
+    shard_frames: 512
+    workers: 2
   libero:                     # LIBERO-90 with our scripted experts, swept in sweep.slice (docs/libero.md)
     tasks:
       - k1-put-the-black-bowl-on-the-plate
@@ -92,7 +112,8 @@ pretrain:
   videosaur:
     model: videosaur
     suite: metaworld          # trained on this suite's demos
-    views: metaworld          # no extra video: the demos alone
+    views: metaworld_views    # and each camera of this store at views_weight (docs/slots.md)
+    views_weight: 0.5
     image_size: 160
     n_slots: 8
     decoder: mlp              # DINOSAUR's MLP decoder: with SlotMixer the masks did not bind here
@@ -121,7 +142,8 @@ pretrain:
   # dinosaur:
   #   model: dinosaur
   #   suite: metaworld          # trained on this suite's demos
-  #   views: metaworld          # no extra video: the demos alone
+  #   views: metaworld_views    # and each camera of this store at views_weight (docs/slots.md)
+  #   views_weight: 0.5
   #   image_size: 160
   #   n_slots: 8
   #   target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
