@@ -143,7 +143,7 @@ pretrain:
   #   model: dinosaur
   #   suite: metaworld          # trained on this suite's demos
   #   views: metaworld_views    # and each camera of this store at views_weight (docs/slots.md)
-  #   views_weight: 0.5
+  #   views_weight: 1.0         # at 1, not 0.5: above k-means on 3 seeds at 1 and 2 threads (docs/slots.md)
   #   image_size: 160
   #   n_slots: 8
   #   target_norm: patch        # every patch vector at norm sqrt(D): a cosine loss, big-norm patches no longer rule
@@ -157,6 +157,7 @@ pretrain:
   #   log_every: 50
   #   score_every: 400          # held-out FG-ARI / mBO over training: data/models/slots/<name>/scores.csv
   #   bf16: false               # docs/slots.md scored it in bf16 on an AVX-512 BF16 CPU
+  #   threads: 2
 
 train:
   policy: baku      # act: LeRobot's ACT over the same tokens, with the keys under act:
