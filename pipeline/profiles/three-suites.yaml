@@ -122,6 +122,8 @@ pretrain:
     image_steps: 2000         # single frames first (as DINOSAUR): from scratch on clips the masks bind on some seeds only
     steps: 5000               # then 3,000 steps on clips
     clip_lr: 0.0001           # the clip phase's rate: at 4e-4 the temporal loss undoes the grouping
+    sim_weight: 0.1           # the official video configs' weight: masks above k-means in 6 of 6
+                              # runs (3 seeds x 2 thread counts), 4 of 6 at 1 (docs/slots.md)
     predictor_norm: true      # the slots handed to the next frame keep one scale: without it they grew ~18 a frame
     schedule_steps: 100000
     batch_size: 16            # clips of 3 frames (48 single frames in the image phase)
