@@ -447,6 +447,9 @@ stages:
       - stages/report.py
       - pipeline/envs
       - pipeline/report
+      - pipeline/eval/__init__.py
+      - pipeline/eval/bootstrap.py
+      - pipeline/eval/columns.py
       - pipeline/__init__.py
       - pipeline/cli.py
       - pipeline/config.py

@@ -43,10 +43,12 @@ from pipeline.seeding import seed_for
 from pipeline.storage import digest_json
 
 
-def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig) -> list[Job]:
-    """Every task x episode index, with evaluation seeds."""
+def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig, policy_seed: int) -> list[Job]:
+    """Every task x episode index, with evaluation seeds. Each policy seed rolls out in scenes of
+    its own (a scene is never shared by two training runs of one encoder: more distinct scenes
+    per condition), and every encoder's policy seed i in the same ones (episodes pair up)."""
     return [
-        Job(t, i, seed_for("eval", cfg.seed, t, i))
+        Job(t, i, seed_for("eval", cfg.seed, t, i, policy_seed=policy_seed))
         for t in tasks
         for i in range(cfg.episodes_per_task)
     ]
@@ -132,6 +134,7 @@ def roll_condition(
     actor: Actor,
     instructions: dict[str, str],
     slots: EnvSlots,
+    policy_seed: int,
     remote: Any = None,
     progress: bool = True,
 ) -> tuple[list[Episode], list[tuple[Episode, np.ndarray]], dict[str, float]]:
@@ -139,7 +142,7 @@ def roll_condition(
     rollouts on the `RayRollouts` actors `remote`; the same episodes either way."""
     pool = "train" if condition == "id" else "eval"
     spec = SceneSpec(demos.suite, condition, pool, settings, episodes="rollout")
-    jobs, camera = jobs_for(demos.tasks, cfg), demos.cameras[0]
+    jobs, camera = jobs_for(demos.tasks, cfg, policy_seed), demos.cameras[0]
     if remote is not None:
         return remote.run(spec, jobs, instructions, cfg.horizon, cfg.envs,
                           cfg.videos_per_condition, camera, progress)  # fmt: skip
@@ -191,7 +194,7 @@ def evaluate(
                 remote = RayRollouts(params, encoder_name, seed, demos.path, policy)
             started = time.perf_counter()
             episodes, videos, times = roll_condition(
-                cfg, condition, settings, demos, actor, instructions, slots, remote, progress
+                cfg, condition, settings, demos, actor, instructions, slots, seed, remote, progress
             )
             timings[condition] = {**times, "total": time.perf_counter() - started,
                                   "steps": int(sum(e.steps for e in episodes))}  # fmt: skip

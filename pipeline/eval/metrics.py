@@ -1,7 +1,7 @@
-"""Success metrics: per task and condition, the mean over tasks, mean +/- std across seeds, and a
-stratified bootstrap confidence interval.
+"""An evaluation's files and its summary: per condition, success per task, their mean and an
+interval from `pipeline.eval.bootstrap` (one policy seed: scenes are its only resampled level).
 
-An episode table is a list of rows with at least `task`, `condition` and `success`.
+An episode table is a list of rows with at least `task`, `condition`, `seed` and `success`.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.eval.bootstrap import design_of, intervals
+
 
 def success_by_task(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """condition -> task -> success rate."""
@@ -27,34 +29,24 @@ def success_by_task(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     return dict(out)
 
 
-def bootstrap_ci(
-    rows: list[dict[str, Any]], level: float = 0.95, samples: int = 2000, seed: int = 0
-) -> tuple[float, float]:
-    """CI of the mean over tasks of per-task success, resampling episodes within each task."""
-    by_task: dict[str, list[bool]] = defaultdict(list)
-    for row in rows:
-        by_task[row["task"]].append(bool(row["success"]))
-    if not by_task:
-        return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    means = np.zeros(samples)
-    for values in by_task.values():
-        v = np.asarray(values, dtype=float)
-        means += v[rng.integers(0, len(v), (samples, len(v)))].mean(1)
-    means /= len(by_task)
-    alpha = (1 - level) / 2
-    return float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
-
-
-def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per condition: per-task success, their mean, a 95% bootstrap CI and the episode count."""
+def summarize(
+    rows: list[dict[str, Any]], confidence: float = 0.95, resamples: int = 2000
+) -> dict[str, Any]:
+    """Per condition: per-task success, their mean, its bootstrap interval over scenes and the
+    episode count."""
     table = success_by_task(rows)
+    design = design_of(rows)
+    weights = {c: np.array([1 / len(table[c]) if s[1] == c else 0.0 for s in design.strata])
+               for c in table}  # fmt: skip
+    found = intervals(design, weights, confidence, resamples, np.random.default_rng(0))
     out: dict[str, Any] = {}
     for condition, tasks in table.items():
-        picked = [r for r in rows if r["condition"] == condition]
-        lo, hi = bootstrap_ci(picked)
-        out[condition] = {"success": float(np.mean(list(tasks.values()))), "ci95": [lo, hi],
-                          "episodes": len(picked), "per_task": tasks}  # fmt: skip
+        ci = found[condition]
+        out[condition] = {"success": float(np.mean(list(tasks.values()))), "ci95": [ci.lo, ci.hi],
+                          "interval": {"confidence": confidence, "unit": "scene",
+                                       "agreed": ci.agreed},
+                          "episodes": sum(r["condition"] == condition for r in rows),
+                          "per_task": tasks}  # fmt: skip
     return out
 
 

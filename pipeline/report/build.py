@@ -4,7 +4,7 @@ Sections: in-distribution success per environment (one column per suite), the sl
 held-out segmentation beside their policies' success, then for each suite:
 generalization (Distractors / Textures / Lighting / Overall / ID), the difference of each encoder
 against a reference on paired episodes, success per task in distribution; then bar charts
-(whiskers: bootstrap intervals over episodes and seeds), the condition galleries, the slot mask
+(whiskers: bootstrap intervals over policy seeds and scenes), the condition galleries, the slot mask
 galleries, rollout videos.
 """
 
@@ -32,6 +32,7 @@ from pipeline.report.paired import (
     median_width_ratio,
     policy_comparisons,
     success_intervals,
+    units_note,
 )
 from pipeline.report.plots import bar_chart, difference_chart
 from pipeline.report.slot_models import slot_model_table
@@ -87,7 +88,10 @@ def _intervals(
 
 
 def _policy_section(
-    suite: str, episodes: dict[str, list[dict]], columns: list[str], out: Path,
+    suite: str,
+    episodes: dict[str, list[dict]],
+    columns: list[str],
+    out: Path,
     settings: ReportConfig,
 ) -> tuple[list[str], list[str], list[Path], dict[str, Any]]:
     """Each other network against BAKU on the same representation: rows `<encoder>+<policy>`
@@ -142,7 +146,7 @@ def _suite_section(
     else:
         note = (f"Encoder minus {ref} success [interval]; P = P(encoder > {ref}) + 0.5 P(tie) over "
                 "paired episodes (same task, condition, rollout seed, policy seed); bold: the "
-                "interval excludes 0.")  # fmt: skip
+                "interval excludes 0. " + units_note(paired))  # fmt: skip
         ratio = median_width_ratio(paired)
         if ratio is not None:
             note += (f" Pairing the episodes makes the median interval {ratio:.2f} of the width "
@@ -253,9 +257,12 @@ def build_report(
         html_parts += body
         charts += suite_charts
     kept = _copy_images(images, out)
-    videos = [Path(os.path.relpath(v, out)) for root in evals.values()
-              for v in sorted(root.glob("*/*/videos/*.mp4"))
-              if not v.parent.parent.name.startswith(".")]  # an unfinished evaluation's: skipped
+    videos = [
+        Path(os.path.relpath(v, out))
+        for root in evals.values()
+        for v in sorted(root.glob("*/*/videos/*.mp4"))
+        if not v.parent.parent.name.startswith(".")
+    ]  # an unfinished evaluation's: skipped
     scale = "; ".join(_suite_scale(suite, found) for suite, found in summaries.items())
     header = f"{date.today().isoformat()}, {_machine()}; {scale}"
     env_title = "Success per environment, in distribution (mean ± std over seeds)"

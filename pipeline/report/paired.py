@@ -1,49 +1,41 @@
-"""Bootstrap intervals over episodes and seeds, and paired comparisons against a reference encoder.
+"""Paired comparisons against a reference encoder, and each encoder's success with intervals.
 
-Every encoder is rolled out from the same rollout seeds and scene draws, so two encoders' episodes
-pair up by key (task, condition, rollout seed, policy seed). A table column's success is the mean
-over its conditions of the mean over tasks (Overall: the mean of the shifted columns), as in the
-paper's tables; the bootstrap resamples episodes (each one rollout of one policy seed) within each
-(task, condition) stratum and recomputes that weighted mean, so strata keep their sizes. Where
-every episode of every stratum in a column agrees (say, no success in any), resampling has no
-spread to find; such an interval is the Wilson score bound of each stratum's n episodes instead,
-weighted as the column, and is marked `agreed`.
-Shape legend: R resamples, S strata, n episodes of one stratum.
+Two encoders' rollouts pair up by key (task, condition, rollout seed, policy seed): the same
+policy seed index rolls out in the same scenes for every encoder. A table column's success is
+the mean over its conditions of the mean over tasks (Overall: the mean of the shifted columns),
+as in the paper's tables. Intervals come from `pipeline.eval.bootstrap`: policy seeds and scenes
+are resampled whole, the same ones for both encoders of a pair.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
-from scipy.stats import binomtest
 
 from pipeline.errors import InputError
-from pipeline.report.tables import COLUMNS, column_of, markdown_grid
+from pipeline.eval.bootstrap import (
+    Interval,
+    design_of,
+    intervals,
+    percentile_intervals,
+    point_means,
+    resampled_means,
+    variance_shares,
+)
+from pipeline.eval.columns import column_weights, task_weights
+from pipeline.report.tables import markdown_grid
 
 Key = tuple[str, str, int, int]  # task, condition, rollout seed, policy seed
-Stratum = tuple[str, str]  # task, condition
-SHIFTED = ("Distractors", "Textures", "Lighting")
 AGREED_MARK = "†"
 AGREED_NOTE = (
     "†: every episode pair of the cell agreed, so resampling has no spread; the interval is the "
-    "Wilson score bound of each task and condition's n pairs, weighted as the cell."
+    "Wilson score bound of each task and condition's scenes, weighted as the cell."
 )
-
-
-@dataclass(frozen=True)
-class Interval:
-    """A point estimate with its bootstrap interval (or, where `agreed`, its Wilson bound)."""
-
-    value: float
-    lo: float
-    hi: float
-    agreed: bool = False  # every episode agreed: Wilson score bounds, not bootstrap percentiles
 
 
 @dataclass(frozen=True)
@@ -54,6 +46,9 @@ class Comparison:
     p_improvement: float
     episodes: int
     unpaired: Interval  # the same difference with the two rows resampled independently
+    scenes: int = 0  # distinct scenes behind the cell
+    seeds: int = 0  # policy seeds behind the cell
+    seed_share: float = float("nan")  # share of the bootstrap variance the policy seeds carry
 
     @property
     def width_ratio(self) -> float:
@@ -93,117 +88,15 @@ def keyed(rows: list[dict[str, Any]], encoder: str) -> dict[Key, dict[str, Any]]
     return out
 
 
-def column_weights(strata: list[Stratum]) -> dict[str, np.ndarray]:
-    """column -> (S,) weights over strata: equal per condition of the column, equal per task of
-    a condition; Overall is the mean of the shifted columns present."""
-    tasks_of: dict[str, int] = defaultdict(int)
-    for _, condition in strata:
-        tasks_of[condition] += 1
-    conditions_of: dict[str, set[str]] = defaultdict(set)
-    for _, condition in strata:
-        conditions_of[column_of(condition)].add(condition)
-    weights: dict[str, np.ndarray] = {}
-    for column, conditions in conditions_of.items():
-        weights[column] = np.array(
-            [1 / (len(conditions) * tasks_of[c]) if c in conditions else 0.0 for _, c in strata]
-        )
-    shifted = [weights[c] for c in SHIFTED if c in weights]
-    if shifted:
-        weights["Overall"] = np.mean(shifted, axis=0)
-    return {c: weights[c] for c in COLUMNS if c in weights}
-
-
-def task_weights(strata: list[Stratum], condition: str = "id") -> dict[str, np.ndarray]:
-    """task -> (S,) one-hot weights on its stratum under `condition`."""
-    return {
-        task: np.array([float(s == (task, condition)) for s in strata])
-        for task, c in sorted(strata)
-        if c == condition
-    }
-
-
-def stratified_bootstrap(
-    values: list[np.ndarray],
-    weights: dict[str, np.ndarray],
-    confidence: float,
-    resamples: int,
-    rng: np.random.Generator,
-    differences: bool = False,
-) -> dict[str, Interval]:
-    """name -> weighted mean of the strata means with its percentile interval; `values` holds
-    one (n,) array per stratum (n may differ), resampled with replacement within its stratum.
-    Values are success outcomes (0 / 1), or with `differences` paired differences of them
-    (-1 / 0 / 1); a name whose weighted strata each hold one value gets `agreement_bounds`."""
-    point = np.array([v.mean() for v in values])  # (S,)
-    found = weighted_intervals(point, resampled_means(values, resamples, rng), weights, confidence)
-    for name, w in weights.items():
-        used = [v for v, x in zip(values, w, strict=True) if x > 0]
-        if used and all(np.all(v == v[0]) for v in used):
-            lo, hi = agreement_bounds(values, w, confidence, differences)
-            found[name] = Interval(found[name].value, lo, hi, agreed=True)
-    return found
-
-
-def agreement_bounds(
-    values: list[np.ndarray], weights: np.ndarray, confidence: float, differences: bool = False
-) -> tuple[float, float]:
-    """(lo, hi) for strata that each hold n copies of one value c, weighted; u is the Wilson
-    score upper bound on 0 other outcomes in n. A success rate gets c -/+ u in [0, 1]: the
-    Wilson interval of 0 or n successes in n. A paired difference gets c -/+ (1 + |c|) u in
-    [-1, 1]: a share of at most u other pairs moves it by at most that much."""
-    floor = -1.0 if differences else 0.0
-    lo = hi = 0.0
-    for v, w in zip(values, weights, strict=True):
-        if w == 0:
-            continue
-        c = float(v[0])
-        u = binomtest(0, len(v)).proportion_ci(confidence, method="wilson").high
-        span = (1 + abs(c)) * u if differences else u
-        lo += w * max(floor, c - span)
-        hi += w * min(1.0, c + span)
-    return lo, hi
-
-
-def resampled_means(
-    values: list[np.ndarray], resamples: int, rng: np.random.Generator
-) -> np.ndarray:
-    """(R, S) stratum means, each stratum resampled with replacement within itself."""
-    means = np.empty((resamples, len(values)))  # (R, S)
-    for s, v in enumerate(values):
-        means[:, s] = v[rng.integers(0, len(v), (resamples, len(v)))].mean(1)
-    return means
-
-
-def weighted_intervals(
-    point: np.ndarray, means: np.ndarray, weights: dict[str, np.ndarray], confidence: float
-) -> dict[str, Interval]:
-    """name -> `point @ w` with the percentile interval of the (R, S) resampled `means @ w`."""
-    alpha = (1 - confidence) / 2
-    out = {}
-    for name, w in weights.items():
-        lo, hi = np.quantile(means @ w, [alpha, 1 - alpha])
-        out[name] = Interval(float(point @ w), float(lo), float(hi))
-    return out
-
-
-def by_stratum(rows: Iterable[dict[str, Any]]) -> dict[Stratum, list[dict[str, Any]]]:
-    """(task, condition) -> its rows, strata sorted."""
-    groups: dict[Stratum, list[dict[str, Any]]] = defaultdict(list)
-    for row in rows:
-        groups[(str(row["task"]), str(row["condition"]))].append(row)
-    return dict(sorted(groups.items()))
-
-
 def success_intervals(
     rows: list[dict[str, Any]], confidence: float, resamples: int, seed: int = 0
 ) -> tuple[dict[str, Interval], dict[str, Interval]]:
     """One encoder's success per table column and per task in distribution, with intervals."""
-    groups = by_stratum(rows)
-    strata = list(groups)
-    values = [np.array([float(r["success"]) for r in g]) for g in groups.values()]
-    weights = column_weights(strata) | {f"task:{t}": w for t, w in task_weights(strata).items()}
-    rng = np.random.default_rng(seed)
-    found = stratified_bootstrap(values, weights, confidence, resamples, rng)
+    design = design_of(rows)
+    weights = column_weights(design.strata) | {
+        f"task:{t}": w for t, w in task_weights(design.strata).items()
+    }
+    found = intervals(design, weights, confidence, resamples, np.random.default_rng(seed))
     columns = {c: v for c, v in found.items() if not c.startswith("task:")}
     tasks = {c.removeprefix("task:"): v for c, v in found.items() if c.startswith("task:")}
     return columns, tasks
@@ -237,31 +130,27 @@ def paired_differences(
     resamples: int,
     seed: int = 0,
 ) -> dict[str, Comparison]:
-    """column -> encoder minus reference success, its paired interval and P(improvement), and
-    the unpaired interval of the same difference (each row resampled on its own) beside it."""
-    groups: dict[Stratum, list[tuple[float, float]]] = defaultdict(list)
-    for mine, ref in pairs:
-        groups[(str(mine["task"]), str(mine["condition"]))].append(
-            (float(mine["success"]), float(ref["success"]))
-        )
-    strata = sorted(groups)
-    outcomes = [np.array(groups[s]) for s in strata]  # each (n, 2): encoder, reference
-    diffs = [o[:, 0] - o[:, 1] for o in outcomes]
-    wins = np.array([np.mean(d > 0) + 0.5 * np.mean(d == 0) for d in diffs])  # (S,)
-    weights = column_weights(strata)
+    """column -> encoder minus reference success, its paired interval and P(improvement), the
+    unpaired interval of the same difference (each encoder resampled on its own) beside it, and
+    the share of the paired interval's variance that the policy seeds carry."""
+    mine, ref = design_of([m for m, _ in pairs]), design_of([r for _, r in pairs])
+    diff = mine.minus(ref)
+    weights = column_weights(diff.strata)
     rng = np.random.default_rng(seed)
-    found = stratified_bootstrap(diffs, weights, confidence, resamples, rng, differences=True)
-    apart = resampled_means([o[:, 0] for o in outcomes], resamples, rng) - resampled_means(
-        [o[:, 1] for o in outcomes], resamples, rng
-    )  # (R, S)
-    point = np.array([d.mean() for d in diffs])  # (S,)
-    unpaired = weighted_intervals(point, apart, weights, confidence)
+    found = intervals(diff, weights, confidence, resamples, rng, differences=True)
+    apart = resampled_means(mine, resamples, rng) - resampled_means(ref, resamples, rng)  # (R, S)
+    unpaired = percentile_intervals(point_means(diff), apart, weights, confidence)
+    shares = variance_shares(diff, weights, resamples, rng)
+    wins = np.array([np.mean(g > 0) + 0.5 * np.mean(g == 0) for g in diff.grids])  # (S,)
     return {
         c: Comparison(
             found[c],
             float(wins @ w),
-            int(sum(len(d) for d, x in zip(diffs, w, strict=True) if x)),
+            int(sum(g.size for g, x in zip(diff.grids, w, strict=True) if x)),
             unpaired[c],
+            int(sum(n for n, x in zip(diff.scenes, w, strict=True) if x)),
+            len(diff.seeds),
+            shares[c]["seed_share"],
         )
         for c, w in weights.items()
     }
@@ -318,6 +207,29 @@ def difference_markdown(table: dict[str, dict[str, Comparison]], columns: list[s
     return markdown_grid({e: [cell(r, c) for c in columns] for e, r in table.items()}, columns)
 
 
+def units_note(table: dict[str, dict[str, Comparison]]) -> str:
+    """What the intervals resample, how many units stand behind a cell, and which level carries
+    most of the Overall column's variance."""
+    cells = [row.get("Overall") or next(iter(row.values())) for row in table.values() if row]
+    if not cells:
+        return ""
+    shares = [c.seed_share for c in cells if np.isfinite(c.seed_share)]
+    seeds, scenes = max(c.seeds for c in cells), max(c.scenes for c in cells)
+    text = (
+        f"Intervals resample the {seeds} policy seeds (training runs) and, within each task and "
+        f"condition, the scenes (all episodes of a scene together; {scenes} distinct scenes "
+        "behind an Overall cell), the same ones for both encoders."
+    )
+    if shares:
+        share = float(np.median(shares))
+        level = "policy seeds" if share > 0.5 else "scenes"
+        text += (
+            f" The {level} carry most of the variance: the seed level holds {share:.0%} of "
+            "it in the median Overall cell."
+        )
+    return text
+
+
 def any_agreed(table: dict[str, dict[str, Comparison]]) -> bool:
     """Whether some cell's difference is an `agreed` bound rather than a bootstrap interval."""
     return any(v.difference.agreed for row in table.values() for v in row.values())
@@ -342,6 +254,9 @@ def comparison_metrics(table: dict[str, dict[str, Comparison]]) -> dict[str, Any
                 "unpaired_hi": round(v.unpaired.hi, 4),
                 "width_ratio": round(v.width_ratio, 4),
                 "agreed": v.difference.agreed,
+                "scenes": v.scenes,
+                "policy_seeds": v.seeds,
+                "seed_share": round(v.seed_share, 4),
             }  # fmt: skip
             for c, v in row.items()
         }

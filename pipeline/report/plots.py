@@ -77,7 +77,7 @@ def bar_chart(
     confidence: float = 0.95,
 ) -> Path:
     """Grouped bars: one group per column, one bar per encoder (the table's mean); whiskers are
-    `intervals` (bootstrap over episodes and seeds), absent for encoders without episodes."""
+    `intervals` (bootstrap over policy seeds and scenes), absent for encoders without episodes."""
     intervals = intervals or {}
     encoders = list(table)
     width = 0.8 / max(1, len(encoders))
@@ -97,8 +97,8 @@ def bar_chart(
     ax.set_ylabel(f"success rate ({confidence:.0%} bootstrap CI)")
     marked = any(v.agreed for row in intervals.values() for v in row.values())
     dotted = "\ndotted: every episode agreed, so the Wilson bound" if marked else ""
-    ax.set_title(f"{title}\nwhiskers: {confidence:.0%} bootstrap interval over episodes and seeds"
-                 f"{dotted}", fontsize=9)  # fmt: skip
+    ax.set_title(f"{title}\nwhiskers: {confidence:.0%} bootstrap interval over policy seeds "
+                 f"and scenes{dotted}", fontsize=9)  # fmt: skip
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return _save(fig, out)
 

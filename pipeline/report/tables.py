@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-ID = "id"
-COLUMNS = ("Distractors", "Textures", "Lighting", "Overall", "ID")
+from pipeline.eval.columns import COLUMNS, ID, column_weights
+
+__all__ = ["COLUMNS", "ID"]
 
 
 def load_summaries(root: Path) -> dict[str, list[dict[str, Any]]]:
@@ -28,25 +29,11 @@ def load_summaries(root: Path) -> dict[str, list[dict[str, Any]]]:
     return dict(found)
 
 
-def column_of(condition: str) -> str:
-    """The table column a condition belongs to."""
-    if condition == ID:
-        return "ID"
-    if condition.startswith("distractors"):
-        return "Distractors"
-    return {"textures": "Textures", "lighting": "Lighting"}.get(condition, condition.title())
-
-
 def seed_scores(summary: dict[str, Any]) -> dict[str, float]:
-    """One seed's success per column."""
-    groups: dict[str, list[float]] = defaultdict(list)
-    for condition, entry in summary["conditions"].items():
-        groups[column_of(condition)].append(entry["success"])
-    scores = {column: float(np.mean(values)) for column, values in groups.items()}
-    shifted = [scores[c] for c in ("Distractors", "Textures", "Lighting") if c in scores]
-    if shifted:
-        scores["Overall"] = float(np.mean(shifted))
-    return scores
+    """One seed's success per column, weighted as the report's intervals are."""
+    strata = [(t, c) for c, entry in summary["conditions"].items() for t in entry["per_task"]]
+    values = np.array([summary["conditions"][c]["per_task"][t] for t, c in strata])
+    return {column: float(values @ w) for column, w in column_weights(strata).items()}
 
 
 def generalization_table(

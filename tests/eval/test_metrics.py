@@ -1,11 +1,14 @@
 import numpy as np
 import pytest
 
-from pipeline.eval.metrics import across_seeds, bootstrap_ci, success_by_task, summarize
+from pipeline.eval.metrics import across_seeds, success_by_task, summarize
+from pipeline.report.paired import success_intervals
 
 
 def rows(spec):
-    return [{"task": t, "condition": c, "success": s} for t, c, s in spec]
+    return [
+        {"task": t, "condition": c, "success": s, "seed": i} for i, (t, c, s) in enumerate(spec)
+    ]
 
 
 TABLE = rows(
@@ -32,10 +35,15 @@ def test_success_per_task_and_mean_over_tasks():
     assert summary["lighting"]["success"] == pytest.approx(0.5) and summary["id"]["episodes"] == 6
 
 
-def test_bootstrap_ci_brackets_the_mean_and_collapses_when_certain():
-    lo, hi = bootstrap_ci([r for r in TABLE if r["condition"] == "id"])
+def test_the_summary_interval_brackets_the_mean_and_is_the_reports():
+    summary = summarize(TABLE)
+    lo, hi = summary["id"]["ci95"]
     assert lo <= 0.625 <= hi and hi - lo > 0.1
-    assert bootstrap_ci(rows([("a", "id", 1)] * 10)) == (1.0, 1.0)
+    assert summary["id"]["interval"] == {"confidence": 0.95, "unit": "scene", "agreed": False}
+    columns, _ = success_intervals(TABLE, 0.95, 2000)
+    assert (columns["ID"].lo, columns["ID"].hi) == (lo, hi)  # one statistics module for both
+    certain = summarize(rows([("a", "id", 1)] * 10))["id"]
+    assert certain["interval"]["agreed"] and 0.6 < certain["ci95"][0] < 1 == certain["ci95"][1]
 
 
 def test_across_seeds_mean_and_std():

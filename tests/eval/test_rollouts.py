@@ -39,7 +39,7 @@ def test_expert_through_the_loop_succeeds(tiny_store, workers, envs):
         workers, envs, SceneSpec("metaworld", "distractors-easy", "eval", demo_settings(demos))
     )
     try:
-        jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
+        jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2), 0)
         episodes, videos, timings = run_rollouts(
             hosts,
             jobs,
@@ -82,7 +82,7 @@ def test_a_finished_env_starts_the_next_job_and_is_never_acted_for(tiny_store):
     """Five jobs on two env slots: each slot takes the next job as soon as its episode ends,
     the actor sees only running slots, and each episode is the one its job gives alone."""
     demos = DemoStore(tiny_store)
-    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=3))[:5]
+    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=3), 0)[:5]
     args = (demos.attrs["instructions"], 150, "id")
     hosts = start_hosts(0, 2, SceneSpec("metaworld", "id", "train", demo_settings(demos)))
     spy = SpyExpert()
@@ -120,7 +120,7 @@ def test_envs_render_only_for_an_actor_that_reads_frames_or_a_filmed_episode(tin
     """An actor that reads no frames gets none (but the filmed episode still gets its video),
     and the episodes are the same as with a render every step: rendering moves no state."""
     demos = DemoStore(tiny_store)
-    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2))
+    jobs = jobs_for(demos.tasks, dataclasses.replace(EVAL, episodes_per_task=2), 0)
     args = (demos.attrs["instructions"], 150, "id")
     hosts = start_hosts(0, 2, SceneSpec("metaworld", "id", "train", demo_settings(demos)))
     seeing, blind = FrameSpy(True), FrameSpy(False)

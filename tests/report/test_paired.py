@@ -19,7 +19,6 @@ from pipeline.report.paired import (
     median_width_ratio,
     pair_up,
     paired_differences,
-    stratified_bootstrap,
     success_intervals,
 )
 
@@ -54,16 +53,14 @@ def test_paired_bootstrap_covers_a_known_difference():
 
 
 def test_paired_intervals_are_narrower_on_correlated_outcomes():
-    rng = np.random.default_rng(0)
-    latent = rng.random(400)
-    x, y = (latent < 0.6).astype(float), (latent < 0.5).astype(float)  # strongly correlated
-    w = {"all": np.ones(1)}
-    paired = stratified_bootstrap([x - y], w, 0.95, 2000, np.random.default_rng(1))["all"]
-    a = stratified_bootstrap([x], w, 0.95, 2000, np.random.default_rng(2))["all"]
-    b = stratified_bootstrap([y], w, 0.95, 2000, np.random.default_rng(3))["all"]
-    unpaired_half_width = 1.96 * np.hypot((a.hi - a.lo) / 3.92, (b.hi - b.lo) / 3.92)
-    assert paired.value == pytest.approx(0.1, abs=0.05)
-    assert (paired.hi - paired.lo) / 2 < 0.6 * unpaired_half_width
+    latent = np.random.default_rng(0).random((2, 100))  # a scene's difficulty, shared
+    ref = rows("ref", lambda t, c, s, i: latent[s, i] < 0.5, tasks=("a",), conditions=("id",),
+               n=100)  # fmt: skip
+    enc = rows("enc", lambda t, c, s, i: latent[s, i] < 0.6, tasks=("a",), conditions=("id",),
+               n=100)  # fmt: skip
+    found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 2000)["ID"]
+    assert found.difference.value == pytest.approx(0.1, abs=0.05)
+    assert found.width_ratio < 0.6
 
 
 def test_columns_weight_conditions_and_tasks_as_the_tables_do():
@@ -183,14 +180,14 @@ def wilson_upper_of_none(n: int, z: float = 1.959964) -> float:
 
 def test_a_row_that_never_succeeds_gets_a_wilson_bound_not_a_point():
     """0 of 20 in every stratum: resampling has no spread, so the interval is [0, u], u the
-    Wilson bound of 0 in 20 (each stratum: 2 seeds x 10 rollouts); a row with spread keeps its
-    bootstrap interval."""
+    Wilson bound of 0 in 10 (each stratum: 2 seeds x the same 10 scenes; a scene is the unit);
+    a row with spread keeps its bootstrap interval."""
     columns, tasks = success_intervals(rows("never", lambda *k: False), 0.95, 200)
     for interval in [*columns.values(), *tasks.values()]:
         assert interval.agreed and interval.value == 0.0 and interval.lo == 0.0
-        assert interval.hi == pytest.approx(wilson_upper_of_none(20))
+        assert interval.hi == pytest.approx(wilson_upper_of_none(10))
     always, _ = success_intervals(rows("always", lambda *k: True), 0.95, 200)
-    assert always["ID"].lo == pytest.approx(1 - wilson_upper_of_none(20)) and always["ID"].hi == 1
+    assert always["ID"].lo == pytest.approx(1 - wilson_upper_of_none(10)) and always["ID"].hi == 1
     mixed, _ = success_intervals(rows("mixed", lambda t, c, s, i: i < 5), 0.95, 200)
     assert not mixed["ID"].agreed and 0 < mixed["ID"].lo < 0.5 < mixed["ID"].hi < 1
 
@@ -203,7 +200,7 @@ def test_ties_on_every_pair_bound_the_difference_by_the_share_of_unseen_discorda
     found = paired_differences(pair_up("enc", rows("enc", lambda t, c, s, i: i % 2 == 0),
                                        "ref", same), 0.95, 400)  # fmt: skip
     cell = found["ID"].difference
-    u = wilson_upper_of_none(20)
+    u = wilson_upper_of_none(10)
     assert cell.agreed and cell.value == 0.0
     assert (cell.lo, cell.hi) == (pytest.approx(-u), pytest.approx(u))
     assert not found["ID"].excludes_zero and found["ID"].width_ratio == 0.0
@@ -216,7 +213,7 @@ def test_a_difference_won_on_every_pair_keeps_a_lower_bound_below_one():
     ref = rows("ref", lambda *k: False)
     enc = rows("enc", lambda t, c, s, i: c == "textures")
     found = paired_differences(pair_up("enc", enc, "ref", ref), 0.95, 200)
-    u = wilson_upper_of_none(20)
+    u = wilson_upper_of_none(10)
     textures = found["Textures"].difference
     assert textures.agreed and textures.value == 1.0 and textures.hi == 1.0
     assert textures.lo == pytest.approx(1 - 2 * u) and found["Textures"].excludes_zero
