@@ -249,6 +249,9 @@ class EvalConfig:
     rollouts is run whole (envs, encoder, policy) by one of `workers` Ray actors."""
     ray_address: str = ""
     """Ray cluster to join; '' uses `RAY_ADDRESS`, else starts a local one."""
+    repeat_starts: bool = False
+    """Allow more rollouts per task than a suite's bundled start states (LIBERO: 50); each is
+    used once before any repeats either way."""
     per_suite: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     """Settings that differ in one suite, e.g. `libero: {horizon: 300}`: any key of this section
     but `per_suite`."""

@@ -17,6 +17,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -28,10 +29,10 @@ import torch
 
 from pipeline.config import EvalConfig, Params
 from pipeline.demos.reader import DemoStore
-from pipeline.envs.base import RenderSettings
+from pipeline.envs.base import SUITES, RenderSettings
 from pipeline.envs.conditions import build_condition
 from pipeline.envs.scenes import SceneSpec
-from pipeline.errors import OutputExistsError
+from pipeline.errors import InputError, OutputExistsError
 from pipeline.eval.actors import EXPERT, build_actor, demo_settings
 from pipeline.eval.metrics import write_evaluation
 from pipeline.eval.rollout import Actor, Episode, Job, run_rollouts
@@ -43,15 +44,30 @@ from pipeline.seeding import seed_for
 from pipeline.storage import digest_json
 
 
-def jobs_for(tasks: tuple[str, ...], cfg: EvalConfig, policy_seed: int) -> list[Job]:
+def jobs_for(
+    tasks: tuple[str, ...],
+    cfg: EvalConfig,
+    policy_seed: int,
+    start_states: Callable[[str], int] | None = None,
+) -> list[Job]:
     """Every task x episode index, with evaluation seeds. Each policy seed rolls out in scenes of
     its own (a scene is never shared by two training runs of one encoder: more distinct scenes
-    per condition), and every encoder's policy seed i in the same ones (episodes pair up)."""
-    return [
-        Job(t, i, seed_for("eval", cfg.seed, t, i, policy_seed=policy_seed))
-        for t in tasks
-        for i in range(cfg.episodes_per_task)
-    ]
+    per condition), and every encoder's policy seed i in the same ones (episodes pair up). With
+    `start_states` (a suite's bundled starts per task), episode i begins from start i: each once
+    before any repeats, more episodes than starts only with `repeat_starts`."""
+    jobs = []
+    for t in tasks:
+        starts = start_states(t) if start_states is not None else 0
+        if starts and cfg.episodes_per_task > starts and not cfg.repeat_starts:
+            raise InputError(
+                f"evaluate.episodes_per_task is {cfg.episodes_per_task} but {t} has {starts} "
+                f"evaluation start states; ask for at most {starts}, or set "
+                "evaluate.repeat_starts: true to run some twice"
+            )
+        for i in range(cfg.episodes_per_task):
+            seed = seed_for("eval", cfg.seed, t, i, policy_seed=policy_seed)
+            jobs.append(Job(t, i, seed, i % starts if starts else -1))
+    return jobs
 
 
 def evaluation_request(
@@ -142,7 +158,8 @@ def roll_condition(
     rollouts on the `RayRollouts` actors `remote`; the same episodes either way."""
     pool = "train" if condition == "id" else "eval"
     spec = SceneSpec(demos.suite, condition, pool, settings, episodes="rollout")
-    jobs, camera = jobs_for(demos.tasks, cfg, policy_seed), demos.cameras[0]
+    starts = SUITES.get(demos.suite).start_states
+    jobs, camera = jobs_for(demos.tasks, cfg, policy_seed, starts), demos.cameras[0]
     if remote is not None:
         return remote.run(spec, jobs, instructions, cfg.horizon, cfg.envs,
                           cfg.videos_per_condition, camera, progress)  # fmt: skip

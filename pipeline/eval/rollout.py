@@ -32,6 +32,7 @@ class Job:
     task: str
     index: int
     seed: int
+    start: int = -1  # the suite's bundled start state to begin from (-1: drawn from the seed)
 
 
 @dataclass
@@ -46,6 +47,7 @@ class Episode:
     success: bool
     steps: int
     seconds: float
+    start: int = -1  # the bundled start state it began from (-1: the suite has none)
 
 
 class Actor(Protocol):
@@ -178,7 +180,7 @@ class Running:
     def episode(self, condition: str) -> Episode:
         return Episode(self.job.task, self.job.index, self.job.seed, condition, self.value,
                        bool(self.obs.success), self.steps,
-                       time.perf_counter() - self.started)  # fmt: skip
+                       time.perf_counter() - self.started, self.job.start)  # fmt: skip
 
 
 def start_jobs(
@@ -195,7 +197,7 @@ def start_jobs(
     camera, n_films = film
     filmed = {order: bool(camera) and order < n_films for _, order, _ in taken}
     for slot, order, job in taken:
-        hosts[slot].send("reset", job.task, job.seed, sees_frames or filmed[order])
+        hosts[slot].send("reset", job.task, job.seed, sees_frames or filmed[order], job.start)
     started = {}
     for slot, order, job in taken:
         obs, value = hosts[slot].receive()

@@ -63,10 +63,13 @@ class EnvHost:
         seg = self.env.segment() if self.scenes.settings.segmentation else None
         return Observation(self.env.render(), seg, self.env.proprio(), self.state, success)
 
-    def reset(self, task: str, seed: int, render: bool = True) -> tuple[Observation, str]:
+    def reset(
+        self, task: str, seed: int, render: bool = True, start: int = -1
+    ) -> tuple[Observation, str]:
+        """Start `task`'s episode of `seed` (from bundled start state `start`, where >= 0)."""
         value = self.scenes.draw(task, seed)
         self.env = self.cache.get(task, value)
-        self.state = self.env.reset(seed)
+        self.state = self.env.reset(seed) if start < 0 else self.env.reset(seed, start=start)
         return self.observe(render=render), value
 
     def step(self, action: np.ndarray | None, render: bool = True) -> Observation:

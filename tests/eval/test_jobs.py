@@ -1,0 +1,41 @@
+"""Evaluation jobs: scenes of their own per policy seed, and bundled start states without
+replacement."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from pipeline.config import EvalConfig
+from pipeline.envs import SUITES
+from pipeline.errors import InputError
+from pipeline.eval.evaluate import jobs_for
+
+CFG = EvalConfig(conditions=("id",), episodes_per_task=5)
+
+
+def test_each_policy_seed_gets_its_own_scenes_and_every_encoder_the_same_ones():
+    seeds = [{j.seed for j in jobs_for(("a", "b"), CFG, p)} for p in (0, 1, 2)]
+    assert all(len(s) == 10 for s in seeds)
+    assert not (seeds[0] & seeds[1]) and not (seeds[1] & seeds[2])
+    assert {j.seed for j in jobs_for(("a", "b"), CFG, 1)} == seeds[1]  # a function of its inputs
+    assert all(j.start == -1 for j in jobs_for(("a",), CFG, 0))  # no bundled starts: none named
+
+
+def test_bundled_starts_are_each_used_once_before_any_repeat():
+    jobs = jobs_for(("a", "b"), CFG, 0, start_states=lambda task: 5)
+    for task in ("a", "b"):
+        assert sorted(j.start for j in jobs if j.task == task) == [0, 1, 2, 3, 4]
+    with pytest.raises(InputError, match=r"episodes_per_task is 5 but a has 3 evaluation start "
+                                         r"states; ask for at most 3.*repeat_starts"):  # fmt: skip
+        jobs_for(("a",), CFG, 0, start_states=lambda task: 3)
+    again = jobs_for(("a",), dataclasses.replace(CFG, repeat_starts=True), 0, lambda task: 3)
+    assert [j.start for j in again] == [0, 1, 2, 0, 1]
+
+
+def test_libero_names_its_fifty_evaluation_starts():
+    libero = SUITES.get("libero")
+    task = libero.tasks()[0]
+    assert libero.start_states(task) == 50
+    assert SUITES.get("metaworld").start_states is None
