@@ -47,7 +47,7 @@ from pipeline.slots.checkpoint import WEIGHTS, build_model, load_checkpoint
 from pipeline.slots.config import PAPER, PretrainConfig
 from pipeline.slots.data import build_backbone, entity_fractions, seg_to_input
 from pipeline.slots.released import load_released
-from pipeline.slots.slot_attention import kmeans
+from pipeline.slots.slot_attention import RandomInit, kmeans
 
 DEFAULT_SIZE = 224
 DEFAULT_SLOTS = 8
@@ -265,6 +265,15 @@ class LearnedSlots(SlotEncoder):
         )
         return torch.stack([first if self._fresh[s] else self._state[s] for s in streams])
 
+    def _shared_init(self, features: torch.Tensor) -> torch.Tensor | None:
+        """(B, K, S) initial slots, one draw (the generator at seed 0) for every frame, so a
+        frame's slots do not depend on its batch or its row in it; None for k-means init, which
+        starts from each frame's own features."""
+        if isinstance(self.model.initializer, RandomInit):
+            first = self.model.initializer(1, self._generator.manual_seed(0))
+            return first.expand(len(features), -1, -1)
+        return None
+
     def _step(
         self, features: torch.Tensor, init: torch.Tensor, fresh: np.ndarray
     ) -> dict[str, torch.Tensor]:
@@ -287,7 +296,7 @@ class LearnedSlots(SlotEncoder):
         self, features: torch.Tensor, seg: np.ndarray | None, streams: Sequence[int] | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         if not self.video:
-            out = self.model.group(features, generator=self._generator.manual_seed(0))
+            out = self.model.group(features, init=self._shared_init(features))
         else:
             index = self._stream_index(streams, len(features))
             out = self._step(features, self._initial(index), self._fresh[index])

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from pipeline.encoders.base import KINDS, EncoderOptions
+from pipeline.slots.encoders import NAMES as SLOT_NAMES
 from pipeline.zoo import build_encoder, encoder_names
 
 FRAMES = np.random.default_rng(0).integers(0, 255, (2, 96, 128, 3), dtype=np.uint8)
 SEG = np.random.default_rng(1).integers(0, 5, (2, 96, 128), dtype=np.uint8)
+SEG_BATCH = np.random.default_rng(3).integers(0, 5, (32, 96, 128), dtype=np.uint8)
 
 
 def run(encoder, frames):
@@ -49,14 +51,32 @@ def _modules(encoder):
 
 
 def test_frames_are_independent_in_a_batch(random_encoder):
-    """A frame's tokens do not depend on the other frames of its batch (eval-mode norms)."""
-    if random_encoder.kind == "slots" and not random_encoder.needs_segmentation:
-        pytest.skip("slot initialisation (random queries, k-means seeds) is drawn per batch")
+    """A frame's tokens do not depend on the other frames of its batch (eval-mode norms, slot
+    initialisation drawn once for every frame)."""
     both = run(random_encoder, FRAMES)
     alone = run(random_encoder, FRAMES[1:])
     if random_encoder.needs_segmentation:
         alone = random_encoder.encode(FRAMES[1:], SEG[1:])
     np.testing.assert_allclose(both[1:], alone, rtol=1e-4, atol=1e-4)
+
+
+BATCH = np.random.default_rng(2).integers(0, 255, (32, 96, 128, 3), dtype=np.uint8)
+SLOT_ENCODERS = [n for n in encoder_names() if n in SLOT_NAMES]
+
+
+@pytest.mark.parametrize("name", SLOT_ENCODERS)
+def test_slot_tokens_alone_equal_those_at_position_7_of_32(name):
+    """Encode batches 32 frames, rollouts the running envs, the online check one: a frame's
+    slots must not depend on which (floating-point order only)."""
+    encoder = build_encoder(name, EncoderOptions(random_init=True, image_size=112))
+    seg = SEG_BATCH if encoder.needs_segmentation else None
+    encoder.reset(32)
+    batched = encoder.encode(BATCH, seg)[7]
+    encoder.reset(1)
+    alone = encoder.encode(BATCH[7:8], None if seg is None else seg[7:8])[0]
+    gap = float(np.abs(batched - alone).max())
+    print(f"{name}: max |alone - at 7 of 32| = {gap:.2e}")
+    assert gap < 1e-5
 
 
 def test_bad_frames_are_refused():
