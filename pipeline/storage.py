@@ -93,6 +93,22 @@ def digest_json(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def code_digest() -> str:
+    """A sha256 over every source file of the `pipeline` package (path and bytes): resumable
+    state made by other code is not resumed."""
+    root = Path(__file__).parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def changed_parts(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """The keys whose values differ between two requests' parts (sorted)."""
+    return sorted(k for k in old.keys() | new.keys() if old.get(k) != new.get(k))
+
+
 def read_attrs(path: Path, schema: str) -> dict[str, Any]:
     """The store's own attributes, after checking that it is complete and of `schema`."""
     if not (path / "zarr.json").is_file():

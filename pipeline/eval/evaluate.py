@@ -41,7 +41,7 @@ from pipeline.eval.workers import start_hosts
 from pipeline.mapping import to_mapping
 from pipeline.policies.fit import BLIND, policy_dir, row_label
 from pipeline.seeding import seed_for
-from pipeline.storage import digest_json
+from pipeline.storage import changed_parts, code_digest, digest_json
 
 
 def jobs_for(
@@ -72,10 +72,12 @@ def jobs_for(
 
 def evaluation_request(
     params: Params, encoder_name: str, seed: int, demos: DemoStore, policy: Path | None
-) -> str:
-    """A digest of everything the rollouts depend on: settings, demos, encoder, policy files."""
+) -> dict[str, str]:
+    """A digest per part of what the rollouts depend on: settings, demos, encoder, policy files
+    and the code; the digest of them all names the resumable folder."""
     request: dict[str, Any] = {"evaluate": to_mapping(params.evaluate), "encoder": encoder_name,
-                               "seed": seed, "demos": demos.fingerprint}  # fmt: skip
+                               "seed": seed, "demos": demos.fingerprint,
+                               "code": code_digest()}  # fmt: skip
     if encoder_name not in (EXPERT, BLIND):
         request["options"] = to_mapping(params.encoder_options(encoder_name)[1])
     if encoder_name != EXPERT:
@@ -86,16 +88,23 @@ def evaluation_request(
             for name in ("config.json", "model.safetensors")
             if (folder / name).is_file()
         ]
-    return digest_json(request)
+    return {k: digest_json(v) for k, v in request.items()}
 
 
-def condition_parts(out: Path, request: str) -> Path:
-    """The folder of finished conditions for `request`; those of other requests are removed."""
-    folder = out.parent / f".{out.name}.partial-{request[:12]}"
+def condition_parts(out: Path, request: dict[str, str]) -> Path:
+    """The folder of finished conditions for `request` (its parts in `request.json`); those of
+    other requests are removed, with one line naming what changed."""
+    folder = out.parent / f".{out.name}.partial-{digest_json(request)[:12]}"
     for stale in out.parent.glob(f".{out.name}.partial-*"):
         if stale != folder:
-            print(f"evaluate: removing {stale}, made by another request", file=sys.stderr)
+            saved = stale / "request.json"
+            old = json.loads(saved.read_text()) if saved.is_file() else {}
+            why = ", ".join(changed_parts(old, request)) or "the request"
+            print(f"evaluate: removing {stale}: {why} changed since its episodes were rolled out",
+                  file=sys.stderr)  # fmt: skip
             shutil.rmtree(stale, ignore_errors=True)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "request.json").write_text(json.dumps(request, indent=1))
     return folder
 
 

@@ -73,6 +73,11 @@ class FeatureStore:
         return self.attrs["request"]["source"]
 
     @property
+    def fingerprint(self) -> str:
+        """Content fingerprint of the feature store (its request and every episode's digest)."""
+        return self.attrs["fingerprint"]
+
+    @property
     def cameras(self) -> tuple[str, ...]:
         return tuple(self.attrs["request"]["cameras"])
 

@@ -82,8 +82,10 @@ def fit_policy(
     )  # fmt: skip
     settings = from_fields(TrainSettings, t)
     work = out.parent / f".{out.name}.resume"
+    inputs = {"demos": store.fingerprint,
+              "features": None if feature_store is None else feature_store.fingerprint}  # fmt: skip
     metrics = train_policy(
-        data, arch, settings, seed, embeddings, encoder_attrs, out, work, progress, dist
+        data, arch, settings, seed, embeddings, encoder_attrs, out, work, progress, dist, inputs
     )
     if dist.main:
         shutil.rmtree(work, ignore_errors=True)

@@ -14,6 +14,7 @@ import csv
 import json
 import math
 import shutil
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -32,7 +33,7 @@ from pipeline.policies.normalize import Normalizer
 from pipeline.policies.registry import policy_for
 from pipeline.precision import use_bf16
 from pipeline.scale.distributed import Dist, LossOf, ddp, shard
-from pipeline.storage import digest_json
+from pipeline.storage import changed_parts, code_digest, digest_json
 
 
 class NonFiniteLoss(RunFailed):
@@ -76,11 +77,14 @@ def train_policy(
     work: Path,
     progress: bool = True,
     dist: Dist = Dist(),
+    inputs: dict[str, str | None] | None = None,
 ) -> dict[str, float]:
     """Train and write `<out>/policy` and `<out>/log.csv`; returns final metrics.
 
     `work` keeps the resumable state (`last/`, the log so far) apart from the outputs, so a stage
-    that is interrupted (or whose outputs DVC removed before rerunning) resumes from it.
+    that is interrupted (or whose outputs DVC removed before rerunning) resumes from it, but only
+    when it was made from the same request: settings, architecture, encoder, and `inputs` (the
+    demo and feature stores' fingerprints); the code's digest is added here.
     """
     torch.manual_seed(seed)
     train_eps, val_eps = split_episodes(data.episode_task, settings.val_fraction, seed)
@@ -108,12 +112,12 @@ def train_policy(
         model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay
     )
     settings_and_seed = {**asdict(settings), "seed": seed}
-    request = digest_json(
-        {"arch": arch.as_dict(), "settings": settings_and_seed, "encoder": encoder}
-    )
+    parts = request_parts(arch, settings_and_seed, encoder, inputs or {})
+    request = digest_json(parts)
     bundle = PolicyBundle(model, proprio_norm, action_norm, data.instructions, task_embeddings,
                           encoder,
-                          {"request": request, "train_episodes": train_eps.tolist(),
+                          {"request": request, "request_parts": parts,
+                           "train_episodes": train_eps.tolist(),
                            "val_episodes": val_eps.tolist(),
                            "cameras": list(data.cameras)})  # fmt: skip
     if (out / "policy").exists():
@@ -121,7 +125,7 @@ def train_policy(
     if dist.main:
         work.mkdir(parents=True, exist_ok=True)
     dist.barrier()
-    step, log = _resume(work, request, model, optim)
+    step, log = _resume(work, request, parts, model, optim)
     net = ddp(LossOf(model), dist)
     bf16 = use_bf16(settings.bf16, dist.device, "policy training")
     bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step",
@@ -200,14 +204,33 @@ def _save_last(
     save_checkpoint(out / "last", bundle, optimizer_and_log)
 
 
+def request_parts(
+    arch: BakuConfig | ActConfig,
+    settings: dict[str, Any],
+    encoder: dict[str, Any],
+    inputs: dict[str, str | None],
+) -> dict[str, str]:
+    """A digest per part of what a training run reads; their digest is the resume key."""
+    parts = {"architecture": arch.as_dict(), "settings": settings, "encoder": encoder,
+             **inputs, "code": code_digest()}  # fmt: skip
+    return {k: digest_json(v) for k, v in parts.items()}
+
+
 def _resume(
-    out: Path, request: str, model: torch.nn.Module, optim: torch.optim.Optimizer
+    out: Path,
+    request: str,
+    parts: dict[str, str],
+    model: torch.nn.Module,
+    optim: torch.optim.Optimizer,
 ) -> tuple[int, list]:
     last = out / "last"
     if not (last / "config.json").is_file():
         return 0, []
     meta = json.loads((last / "config.json").read_text())["meta"]
     if meta.get("request") != request:
+        why = ", ".join(changed_parts(meta.get("request_parts", {}), parts)) or "the request"
+        print(f"train: not resuming {last}: {why} changed since it was saved; starting at step 0",
+              file=sys.stderr)  # fmt: skip
         return 0, []
     model.load_state_dict(load_checkpoint(last).model.state_dict())
     state = load_checkpoint_file(last / "optimizer.pt")

@@ -10,7 +10,7 @@ import pytest
 from pipeline.config import EvalConfig
 from pipeline.envs import SUITES
 from pipeline.errors import InputError
-from pipeline.eval.evaluate import jobs_for
+from pipeline.eval.evaluate import condition_parts, jobs_for
 
 CFG = EvalConfig(conditions=("id",), episodes_per_task=5)
 
@@ -39,3 +39,14 @@ def test_libero_names_its_fifty_evaluation_starts():
     task = libero.tasks()[0]
     assert libero.start_states(task) == 50
     assert SUITES.get("metaworld").start_states is None
+
+
+def test_finished_conditions_of_another_request_are_removed_with_the_reason(tmp_path, capsys):
+    out = tmp_path / "0"
+    request = {"evaluate": "e", "demos": "d", "code": "c1"}
+    first = condition_parts(out, request)
+    (first / "id.parquet").write_text("episodes")
+    assert condition_parts(out, request) == first and (first / "id.parquet").exists()
+    second = condition_parts(out, {**request, "code": "c2", "demos": "d2"})
+    assert not first.exists() and second.exists()
+    assert f"evaluate: removing {first}: code, demos changed" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from pipeline.config import Params, TrainConfig
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import EncoderOptions
 from pipeline.features.encode import encode_store
+from pipeline.features.reader import FeatureStore
 from pipeline.policies import train as train_module
 from pipeline.policies.act import ActPolicy
 from pipeline.policies.baku import BakuPolicy
@@ -93,6 +94,31 @@ def test_interrupted_training_resumes(tiny_store, features, tmp_path, monkeypatc
     a, b = load_checkpoint(whole / "policy").model, load_checkpoint(cut / "policy").model
     for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
         torch.testing.assert_close(x, y, msg=k)
+
+
+@pytest.mark.parametrize("changed", ["features", "code"])
+def test_a_changed_input_restarts_training_and_says_why(
+    tiny_store, features, tmp_path, monkeypatch, capsys, changed
+):
+    """Interrupted, then re-encoded (or the code changed): the saved state is not resumed."""
+    cut = tmp_path / "cut"
+    real = BakuPolicy.loss
+    monkeypatch.setattr(BakuPolicy, "loss", interrupt_after(real, 25 + 3 * 1))
+    with pytest.raises(KeyboardInterrupt):
+        fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    monkeypatch.setattr(BakuPolicy, "loss", real)
+    if changed == "features":
+        monkeypatch.setattr(FeatureStore, "fingerprint", property(lambda self: "re-encoded"))
+    else:
+        monkeypatch.setattr(train_module, "code_digest", lambda: "edited")
+    seen = []
+    monkeypatch.setattr(train_module, "_read_log", lambda path: seen.append(path) or [])
+    capsys.readouterr()
+    fit_policy(params(), "efficientnet_lite0", 0, tiny_store, features, cut, progress=False)
+    assert f"train: not resuming {tmp_path / '.cut.resume' / 'last'}: {changed} changed" in (
+        capsys.readouterr().err
+    )
+    assert not seen  # the saved log was never read back: training began at step 0
 
 
 def test_bf16_autocasts_the_training_steps_only_and_saves_float32_weights(
