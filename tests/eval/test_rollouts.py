@@ -152,6 +152,17 @@ def test_expert_evaluation_writes_tables(tiny_store, tmp_path):
         evaluate(params, EXPERT, 0, tmp_path / "e", tiny_store, progress=False)
 
 
+def assert_summary_matches_rows(summary: dict, rows: list[dict]) -> None:
+    """summary.json's success per task and condition is the mean of its episode rows; each
+    condition's success the mean over its tasks, inside its interval."""
+    for condition, entry in summary["conditions"].items():
+        for task, value in entry["per_task"].items():
+            mine = [r["success"] for r in rows if (r["task"], r["condition"]) == (task, condition)]
+            assert value == pytest.approx(sum(mine) / len(mine))
+        assert entry["success"] == pytest.approx(sum(entry["per_task"].values()) / 2)
+        assert entry["ci95"][0] <= entry["success"] <= entry["ci95"][1]
+
+
 @pytest.fixture(scope="module")
 def trained(tiny_store, tmp_path_factory):
     root = tmp_path_factory.mktemp("trained")
@@ -190,8 +201,11 @@ def test_trained_policy_rolls_out_on_two_tasks_and_two_conditions(tiny_store, tr
     )
     assert set(summary["conditions"]) == {"id", "lighting"}
     for entry in summary["conditions"].values():
-        assert entry["episodes"] == 4 and 0.0 <= entry["success"] <= 1.0
+        assert entry["episodes"] == 4
         assert set(entry["per_task"]) == {"button-press", "drawer-open"}
+    assert_summary_matches_rows(
+        summary, pq.read_table(tmp_path / "e" / "episodes.parquet").to_pylist()
+    )
     for condition in ("id", "lighting"):
         times = summary["timings"][condition]
         assert 0 < times["encode"] < times["total"] and 0 < times["policy"] < times["total"]
@@ -247,5 +261,15 @@ def test_an_act_policy_goes_through_the_same_evaluate_stage(tiny_store, trained,
     )
     summary = evaluate(params, "efficientnet_lite0", 0, tmp_path / "e", tiny_store,
                        tmp_path / "p" / "policy", progress=False)  # fmt: skip
-    assert summary["conditions"]["id"]["episodes"] == 4
-    assert (tmp_path / "e" / "episodes.parquet").is_file()
+    rows = pq.read_table(tmp_path / "e" / "episodes.parquet").to_pylist()
+    assert (
+        summary["encoder"] == "efficientnet_lite0+act"
+        and summary["conditions"]["id"]["episodes"] == 4
+    )
+    assert {r["encoder"] for r in rows} == {"efficientnet_lite0+act"}
+    assert sorted((r["task"], r["index"]) for r in rows) == [
+        ("button-press", 0), ("button-press", 1), ("drawer-open", 0), ("drawer-open", 1)
+    ]  # fmt: skip
+    assert len({r["seed"] for r in rows}) == 4 and {r["policy_seed"] for r in rows} == {0}
+    assert all(0 < r["steps"] <= 30 and (r["success"] or r["steps"] == 30) for r in rows)
+    assert_summary_matches_rows(summary, rows)

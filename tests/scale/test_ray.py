@@ -96,21 +96,34 @@ def test_a_worker_that_keeps_dying_stops_the_stage_and_leaves_no_store(tiny_stor
     assert list(tmp_path.glob(".f.zarr.partial-*"))  # kept hidden, for a rerun to go on from
 
 
-def test_evaluate_on_ray_gives_the_local_episodes_and_videos(tiny_store, trained, tmp_path):  # noqa: F811
-    params, root = trained
+def evaluate_both_ways(params, encoder, horizon, tmp_path, tiny_store, policy=None):
+    """The episode rows and video names of one evaluation run locally and on Ray actors."""
     runs = {}
     for backend in ("local", "ray"):
-        cfg = dataclasses.replace(params.evaluate, horizon=30, envs=2, workers=2, threads=1,
+        cfg = dataclasses.replace(params.evaluate, horizon=horizon, envs=2, workers=2, threads=1,
                                   videos_per_condition=3, backend=backend)  # fmt: skip
-        out = tmp_path / backend
-        evaluate(dataclasses.replace(params, evaluate=cfg), GLOBAL, 0, out, tiny_store,
-                 root / "p" / "policy", progress=False)  # fmt: skip
+        out = tmp_path / f"{encoder}-{backend}"
+        evaluate(dataclasses.replace(params, evaluate=cfg), encoder, 0, out, tiny_store, policy,
+                 progress=False)  # fmt: skip
         rows = pq.read_table(out / "episodes.parquet").to_pylist()
         keys = ("task", "index", "seed", "condition", "condition_value", "success", "steps")
         runs[backend] = ([tuple(r[k] for k in keys) for r in rows],
                          sorted(p.name for p in (out / "videos").glob("*.mp4")))  # fmt: skip
+    return runs
+
+
+def test_evaluate_on_ray_gives_the_local_episodes_and_videos(tiny_store, trained, tmp_path):  # noqa: F811
+    """The scripted expert at a horizon (60) that cuts some of its button presses (58-61 steps)
+    and every drawer opening (86-92): successes and failures, which a mixed-up seed would move."""
+    params, root = trained
+    runs = evaluate_both_ways(params, "expert", 60, tmp_path, tiny_store)
+    successes = [row[5] for row in runs["local"][0]]
+    assert True in successes and False in successes
     assert runs["ray"] == runs["local"]
     assert len(runs["ray"][0]) == 8 and len(runs["ray"][1]) == 6
+    # a trained policy on Ray actors: encoder and policy there, the same steps as here
+    runs = evaluate_both_ways(params, GLOBAL, 30, tmp_path, tiny_store, root / "p" / "policy")
+    assert runs["ray"] == runs["local"]
 
 
 def test_an_address_that_does_not_answer_fails_at_once(monkeypatch):
