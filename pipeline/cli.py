@@ -702,8 +702,9 @@ def export_lerobot_command(
         typer.Option(help="A feature store of STORE; its tokens become observation.features.*."),
     ] = None,
     fps: Annotated[
-        int, typer.Option(min=1, help="Frames per second when the store does not record it.")
-    ] = 80,
+        int | None,
+        typer.Option(min=1, help="Frames per second [default: the store's own control rate]."),
+    ] = None,
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset at --out.")] = False,
 ) -> None:
     """Write a demo store as a LeRobotDataset v3: observation.images.<camera>,

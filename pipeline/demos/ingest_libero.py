@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 
 from pipeline.demos.schema import SCHEMA, demo_arrays
 from pipeline.demos.writer import StoreWriter
-from pipeline.envs.base import RenderSettings
+from pipeline.envs.base import SUITES, RenderSettings
 from pipeline.errors import InputError, MissingInputError
 
 SUFFIX = "_demo.hdf5"
@@ -252,6 +252,7 @@ def ingest_libero(
         "cameras": list(settings.cameras), "resolution": [settings.height, settings.width],
         "quality": settings.quality, "segmentation": settings.segmentation,
         "condition": "id", "pool": "train", "recorded": True, "schema": SCHEMA,
+        "fps": SUITES.get("libero").fps,
     }  # fmt: skip
     writer = StoreWriter(out, SCHEMA, arrays, request, chunk_frames, shard_frames, overwrite)
     done, report, instructions, entities = writer.done(), [], {}, {}

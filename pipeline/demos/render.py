@@ -104,7 +104,7 @@ def record_episode(env: Env, seed: int, steps: int, segmentation: bool) -> dict[
 def render_request(suite: str, cfg: RenderConfig, tasks: tuple[str, ...]) -> dict[str, Any]:
     """Everything that determines a demo store's content (its attributes' 'request')."""
     request = to_mapping(cfg)
-    request.update(suite=suite, tasks=list(tasks), schema=SCHEMA)
+    request.update(suite=suite, tasks=list(tasks), schema=SCHEMA, fps=SUITES.get(suite).fps)
     for layout_only in ("chunk_frames", "shard_frames", "workers"):
         request.pop(layout_only)
     return request

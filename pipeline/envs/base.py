@@ -125,6 +125,9 @@ class Suite:
     """The installed distributions the suite's scenes come from (recorded in each store)."""
     tabletop: Any = None
     """The suite's `Tabletop` (pipeline/envs/tabletop.py): where the visual conditions act."""
+    fps: int = 0
+    """Control steps per second: the rate demonstrations are recorded at (each demo store's
+    `fps`, and an exported dataset's)."""
     start_states: Callable[[str], int] | None = None
     """The number of a task's bundled evaluation start states, each rolled out once per policy
     seed before any repeats, its index passed to `reset(seed, start=i)` (None: the seed alone

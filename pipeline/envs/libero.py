@@ -320,6 +320,7 @@ SUITES.add(
     "libero",
     Suite(
         name="libero",
+        fps=CONTROL_HZ,
         tasks=libero_tasks,
         cameras=CAMERAS,
         make=LiberoEnv,

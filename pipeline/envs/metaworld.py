@@ -203,6 +203,7 @@ SUITES.add(
     "metaworld",
     Suite(
         name="metaworld",
+        fps=80,  # frame_skip 5 of MuJoCo's 2.5 ms step
         tasks=metaworld_tasks,
         cameras=CAMERAS,
         make=MetaWorldEnv,

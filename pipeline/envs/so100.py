@@ -196,6 +196,7 @@ SUITES.add(
     "so100",
     Suite(
         name="so100",
+        fps=round(1 / (SUBSTEPS * 0.0025)),  # 8 substeps of the scene's 2.5 ms timestep: 50
         tasks=so100_tasks,
         cameras=CAMERAS,
         make=SO100Env,

@@ -18,10 +18,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.demos.reader import DemoStore
+from pipeline.envs.base import SUITES
 from pipeline.errors import InputError, OutputExistsError
-
-DEFAULT_FPS = 80
-"""MetaWorld's control rate (frame_skip 5 of 2.5 ms), used when the store's request has no fps."""
 
 IMAGE_PREFIX = "observation.images."
 FEATURE_PREFIX = "observation.features."
@@ -55,12 +53,23 @@ def lerobot_features(
     return features
 
 
+def store_fps(demos: DemoStore) -> int:
+    """The control rate a demo store was recorded at: its own `fps`, else its suite's."""
+    if demos.request.get("fps"):
+        return int(demos.request["fps"])
+    suite = str(demos.request.get("suite"))
+    if suite in SUITES.names() and SUITES.get(suite).fps:
+        return SUITES.get(suite).fps
+    raise InputError(f"{demos.path} records no control rate and its suite {suite!r} has none; "
+                     "pass --fps")  # fmt: skip
+
+
 def export_lerobot(
     store: Path,
     out: Path,
     use_videos: bool = False,
     features: Path | None = None,
-    fps: int = DEFAULT_FPS,
+    fps: int | None = None,
     overwrite: bool = False,
 ) -> Path:
     """Write the demo store at `store` as a LeRobotDataset at `out`; returns `out`.
@@ -70,7 +79,8 @@ def export_lerobot(
         out: the dataset root; refused if it exists unless `overwrite`.
         use_videos: store cameras as MP4 videos (lossy) instead of PNG images (exact).
         features: a feature store computed from `store`; its tokens become extra columns.
-        fps: frames per second, used when the store's request does not say.
+        fps: frames per second in place of the store's own control rate (its `fps`, or for
+            a store that does not record it, its suite's).
         overwrite: replace an existing `out` once the new dataset is complete.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -82,7 +92,7 @@ def export_lerobot(
     tokens = _feature_store(features, demos)
     shapes = {camera: tuple(array.shape[1:]) for camera, array in tokens.items()}
     spec = lerobot_features(demos, use_videos, shapes)
-    fps = int(demos.request.get("fps", fps))
+    fps = fps or store_fps(demos)
     if fps <= 0:
         raise InputError(f"fps must be positive, got {fps}")
     instructions = demos.attrs.get("instructions", {})
