@@ -11,6 +11,7 @@ from pipeline.deploy.lerobot_runner import LeRobotRunner, is_lerobot_policy
 from pipeline.deploy.loop import Deployment
 from pipeline.deploy.robot_io import RobotIO
 from pipeline.encoders.base import warm_up
+from pipeline.encoders.identity import check_fingerprint, encoder_fingerprint
 from pipeline.errors import InputError
 from pipeline.policies.checkpoint import PolicyBundle, load_checkpoint
 from pipeline.policies.fit import BLIND
@@ -73,7 +74,8 @@ def build_deployment(
         encoder = build_encoder(family, options)
         bundle.check_features({"name": encoder.name, "kind": encoder.kind,
                                "token_shape": list(encoder.token_shape),
-                               "weights_sha256": encoder.weights_sha256})  # fmt: skip
+                               "weights_sha256": encoder.weights_sha256,
+                               "fingerprint": encoder_fingerprint(encoder)})  # fmt: skip
         warm_up(encoder)
     elif bundle.model.cfg.kind != BLIND:
         raise InputError(
@@ -103,6 +105,7 @@ def lerobot_deployment(
     family, options = params.encoder_options(encoder_name)
     encoder = build_encoder(family, options)
     runner.check_tokens(encoder.name, encoder.token_shape)
+    check_fingerprint(runner.encoder_fingerprint, encoder, str(policy))
     warm_up(encoder)
     chosen = cameras or runner.cameras
     if len(chosen) != len(runner.cameras):

@@ -55,6 +55,9 @@ class LeRobotRunner:
         self.cameras = tuple(k.removeprefix(FEATURE_PREFIX) for k in self.feature_keys)
         self.token_shape = tuple(config.token_features[self.feature_keys[0]].shape)  # (N, D)
         self.proprio_dim = int(config.robot_state_feature.shape[0])
+        encode = [s for s in self.pre.steps if hasattr(s, "fingerprint")]
+        self.encoder_fingerprint = encode[0].fingerprint if encode else ""
+        """The fingerprint of the encoder the policy's tokens came from ('' when not saved)."""
         self.action_dim = int(config.action_feature.shape[0])
 
     def action_stats(self) -> tuple[np.ndarray, np.ndarray]:

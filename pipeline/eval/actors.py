@@ -11,6 +11,7 @@ import numpy as np
 from pipeline.config import Params
 from pipeline.demos.reader import DemoStore
 from pipeline.encoders.base import FrozenEncoder
+from pipeline.encoders.identity import encoder_fingerprint
 from pipeline.envs.base import RenderSettings
 from pipeline.envs.scenes import SceneSpec
 from pipeline.errors import RunFailed
@@ -105,7 +106,8 @@ def build_actor(
         return PolicyActor(runner, None, demos.cameras), {}
     encoder = build_encoder(family, options)
     attrs = {"name": encoder.name, "kind": encoder.kind, "token_shape": list(encoder.token_shape),
-             "weights_sha256": encoder.weights_sha256}  # fmt: skip
+             "weights_sha256": encoder.weights_sha256,
+             "fingerprint": encoder_fingerprint(encoder)}  # fmt: skip
     bundle.check_features(attrs)
     features = (
         FeatureStore(Path("data/features") / suite / f"{encoder_name}.zarr")

@@ -22,6 +22,7 @@ from pipeline.demos.reader import DemoStore
 from pipeline.demos.schema import EPISODE_COLUMNS
 from pipeline.demos.writer import StoreWriter
 from pipeline.encoders.base import EncoderOptions, FrozenEncoder
+from pipeline.encoders.identity import encoder_fingerprint
 from pipeline.errors import InputError
 from pipeline.features.schema import SCHEMA, feature_arrays
 from pipeline.mapping import to_mapping
@@ -53,6 +54,7 @@ def encoder_attrs(encoder: FrozenEncoder, options: EncoderOptions) -> dict[str, 
         "weights_sha256": encoder.weights_sha256,
         "preprocessing": encoder.preprocessing,
         "options": to_mapping(options),
+        "fingerprint": encoder_fingerprint(encoder),
     }
 
 

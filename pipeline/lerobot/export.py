@@ -10,6 +10,7 @@ N tokens per view, D token dim.
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -20,9 +21,12 @@ import numpy as np
 from pipeline.demos.reader import DemoStore
 from pipeline.envs.base import SUITES
 from pipeline.errors import InputError, OutputExistsError
+from pipeline.storage import atomic_write_text
 
 IMAGE_PREFIX = "observation.images."
 FEATURE_PREFIX = "observation.features."
+SIDECAR = "meta/manirep.json"
+"""Beside LeRobot's meta files: where the dataset came from and which encoder made its tokens."""
 
 
 def lerobot_features(
@@ -116,6 +120,7 @@ def export_lerobot(
                 dataset.add_frame(frame)
             dataset.save_episode(parallel_encoding=False)  # no fork from a threaded process
         dataset.finalize()
+        atomic_write_text(root / SIDECAR, json.dumps(provenance(demos, features, fps), indent=2))
         if out.exists():
             shutil.rmtree(out)
         root.rename(out)
@@ -136,6 +141,19 @@ def _frame(demos: DemoStore, arrays: dict[str, np.ndarray], t: int, task: str) -
     frame["next.success"] = np.asarray([arrays["success"][t]], dtype=bool)
     frame["task"] = task
     return frame
+
+
+def provenance(demos: DemoStore, features: Path | None, fps: int) -> dict[str, Any]:
+    """What `SIDECAR` says: the demo store's fingerprint and control rate, and the encoder of
+    the token columns (name, options, weights digest, fingerprint), where there are any."""
+    found: dict[str, Any] = {"demos": demos.fingerprint, "fps": fps}
+    if features is not None:
+        from pipeline.features.reader import FeatureStore
+
+        encoder = FeatureStore(features).encoder
+        found["encoder"] = {k: encoder.get(k) for k in
+                            ("name", "options", "weights_sha256", "fingerprint")}  # fmt: skip
+    return found
 
 
 def _feature_store(path: Path | None, demos: DemoStore) -> dict[str, np.ndarray]:

@@ -44,8 +44,10 @@ class PolicyBundle:
     meta: dict[str, Any]
 
     def check_features(self, encoder: dict[str, Any]) -> None:
-        """Refuse features from another encoder, kind or token shape."""
-        for key in ("name", "kind", "token_shape", "weights_sha256"):
+        """Refuse features from another encoder, kind, token shape, weights or preprocessing
+        (the fingerprint, where the checkpoint records one)."""
+        keys = ("name", "kind", "token_shape", "weights_sha256")
+        for key in (*keys, "fingerprint") if self.encoder.get("fingerprint") else keys:
             have, want = _plain(self.encoder.get(key)), _plain(encoder.get(key))
             if have != want:
                 raise InputError(

@@ -69,7 +69,9 @@ def fit_policy(
         shutil.rmtree(out)
     dist.barrier()
     encoder_attrs = {} if feature_store is None else {
-        k: feature_store.encoder[k] for k in ("name", "kind", "token_shape", "weights_sha256")
+        k: feature_store.encoder[k]
+        for k in ("name", "kind", "token_shape", "weights_sha256", "fingerprint")
+        if k in feature_store.encoder
     }  # fmt: skip
     kind = BLIND if feature_store is None else feature_store.kind
     tokens, dim = (0, 0) if feature_store is None else feature_store.token_shape

@@ -120,6 +120,10 @@ def test_deploy_runs_a_lerobot_trained_policy_through_its_own_processors(tiny_st
     other.connect()
     with pytest.raises(InputError, match="tokens of shape"):
         build_deployment(params, "kmeans_slots", lite0_trained, other)
+    # Lite0 at 96 px gives tokens of the same (1, 1280) shape: refused by its fingerprint
+    at_96 = Params(encoders={"efficientnet_lite0": EncoderOptions(image_size=96)})
+    with pytest.raises(InputError, match="encoder fingerprint"):
+        build_deployment(at_96, "efficientnet_lite0", lite0_trained, other)
     assert not other.sent
 
 
@@ -178,6 +182,21 @@ def test_a_policy_trained_on_other_tokens_refuses_the_encoder_step(lite0_trained
     with pytest.raises(ValueError, match=r"trained on tokens of shape \[1, 1280\]; "
                                          r"efficientnet_lite0_dense gives"):  # fmt: skip
         EncodeImagesStep("efficientnet_lite0_dense", 64, "", ["corner2"], [1, 1280])
+
+
+def test_the_encoder_step_refuses_another_encoder_of_the_same_token_shape():
+    """Lite0 at 64 and at 96 px both give (1, 1280): the saved fingerprint tells them apart."""
+    from lerobot_policy_manirep.processor_manirep_act import EncodeImagesStep
+
+    from pipeline.encoders.base import EncoderOptions
+    from pipeline.encoders.identity import encoder_fingerprint
+    from pipeline.zoo import build_encoder
+
+    at_96 = encoder_fingerprint(build_encoder("efficientnet_lite0", EncoderOptions(image_size=96)))
+    step = EncodeImagesStep("efficientnet_lite0", 96, "", ["corner2"], [1, 1280], at_96)
+    assert step.get_config()["fingerprint"] == at_96
+    with pytest.raises(ValueError, match="encoder fingerprint"):
+        EncodeImagesStep("efficientnet_lite0", 64, "", ["corner2"], [1, 1280], at_96)
 
 
 def test_the_encoder_step_fills_in_missing_tokens_only(tiny_store):

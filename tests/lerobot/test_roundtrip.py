@@ -108,6 +108,9 @@ def test_feature_columns_round_trip(tiny_store, tmp_path):
         got = np.asarray(table[f"observation.features.{camera}"])
         assert got.shape == (demos.n_frames, *TOKENS)
         np.testing.assert_array_equal(got, store.tokens(camera)[:].astype(np.float32))
+    sidecar = json.loads((path / "meta" / "manirep.json").read_text())
+    assert sidecar["encoder"]["name"] == "fake" and sidecar["demos"] == demos.fingerprint
+    assert sidecar["fps"] == 80 == json.loads((path / "meta" / "info.json").read_text())["fps"]
 
 
 def test_existing_output_is_refused(tiny_store, exported, ingested):

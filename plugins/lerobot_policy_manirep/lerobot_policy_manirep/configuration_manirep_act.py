@@ -35,6 +35,9 @@ class ManirepActConfig(ACTConfig):
     """That encoder's input size, as at encoding (`encoders.<name>.image_size`); 0: its default."""
     encoder_checkpoint: str = ""
     """A slot model's checkpoint folder (data/models/slots/<name>), when `encoder` is one."""
+    encoder_fingerprint: str = ""
+    """The token columns' encoder fingerprint (`encoder.fingerprint` in the exported dataset's
+    meta/manirep.json): the encoder built from `encoder` must have it; "" takes the built one's."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -35,9 +35,11 @@ class EncodeImagesStep(ObservationProcessorStep):
     checkpoint: str = ""
     cameras: list[str] = field(default_factory=list)
     token_shape: list[int] = field(default_factory=list)  # (N, D) the policy was trained on
+    fingerprint: str = ""  # the encoder's (pipeline.encoders.identity); '' is taken at training
 
     def __post_init__(self) -> None:
         from pipeline.encoders.base import EncoderOptions, warm_up
+        from pipeline.encoders.identity import encoder_fingerprint
         from pipeline.zoo import build_encoder
 
         extra = {"checkpoint": self.checkpoint} if self.checkpoint else {}
@@ -46,6 +48,12 @@ class EncodeImagesStep(ObservationProcessorStep):
         if list(self._frozen.token_shape) != list(self.token_shape):
             raise ValueError(f"the policy was trained on tokens of shape {list(self.token_shape)}; "
                              f"{self.encoder} gives {list(self._frozen.token_shape)}")  # fmt: skip
+        found = encoder_fingerprint(self._frozen)
+        if self.fingerprint and found != self.fingerprint:
+            raise ValueError(f"the policy was trained on tokens of encoder fingerprint "
+                             f"{self.fingerprint[:12]}; {self.encoder} built here has "
+                             f"{found[:12]} (other options, weights or checkpoint)")  # fmt: skip
+        self.fingerprint = found  # saved with the policy: checked wherever it is loaded
         warm_up(self._frozen)  # the robot's first frame is not kept waiting
         self._frozen.reset(len(self.cameras))
 
@@ -70,7 +78,7 @@ class EncodeImagesStep(ObservationProcessorStep):
     def get_config(self) -> dict[str, Any]:
         return {"encoder": self.encoder, "image_size": self.image_size,
                 "checkpoint": self.checkpoint, "cameras": list(self.cameras),
-                "token_shape": list(self.token_shape)}  # fmt: skip
+                "token_shape": list(self.token_shape), "fingerprint": self.fingerprint}  # fmt: skip
 
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
@@ -102,7 +110,8 @@ def make_manirep_act_pre_post_processors(
         cameras = [key.removeprefix(FEATURE_PREFIX) for key in features]
         shape = list(next(iter(features.values())).shape)
         encode = [EncodeImagesStep(config.encoder, config.encoder_image_size,
-                                   config.encoder_checkpoint, cameras, shape)]  # fmt: skip
+                                   config.encoder_checkpoint, cameras, shape,
+                                   config.encoder_fingerprint)]  # fmt: skip
     inputs = [steps.rename_observations, steps.add_batch_dim, *encode, steps.to_device]
     return make_policy_processor_pipelines(
         input_steps=[*inputs, steps.normalize], output_steps=[steps.unnormalize, steps.to_cpu]
