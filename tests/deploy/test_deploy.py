@@ -107,7 +107,9 @@ def test_bad_deployments_are_refused_before_anything_is_sent(tiny_store, trained
     robot = replay(tiny_store)
     with pytest.raises(InputError, match="trained on features with name='efficientnet_lite0'"):
         build_deployment(params, "kmeans_slots", policy, robot)
-    at_96 = dataclasses.replace(params, encoders={"efficientnet_lite0": EncoderOptions(image_size=96)})
+    at_96 = dataclasses.replace(
+        params, encoders={"efficientnet_lite0": EncoderOptions(image_size=96)}
+    )
     with pytest.raises(InputError, match="trained on features with fingerprint="):
         build_deployment(at_96, "efficientnet_lite0", policy, robot)  # the same (1, 1280) tokens
     with pytest.raises(
