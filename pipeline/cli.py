@@ -340,6 +340,28 @@ def report(
     write_metrics(metrics, result)
 
 
+@app.command("readme-results")
+def readme_results(
+    report_dir: Annotated[
+        Path, typer.Option("--report", help="A report folder (its summary.md).")
+    ] = Path("data/report"),
+    readme: Annotated[Path, typer.Option(help="The file whose results block is replaced.")] = Path(
+        "README.md"
+    ),
+) -> None:
+    """Replace the README's results block (between `<!-- results:begin -->` and
+    `<!-- results:end -->`) with the report's summary.md, so its numbers come from a run."""
+    from pipeline.errors import MissingInputError
+    from pipeline.report.summary import splice
+    from pipeline.storage import atomic_write_text
+
+    summary = report_dir / "summary.md"
+    if not summary.is_file():
+        raise MissingInputError(f"{summary} does not exist; run the report stage first")
+    atomic_write_text(readme, splice(readme.read_text(), summary.read_text()))
+    typer.echo(f"{summary} -> {readme}")
+
+
 @app.command()
 @clear_errors
 def deploy(

@@ -36,6 +36,7 @@ from pipeline.report.paired import (
 )
 from pipeline.report.plots import bar_chart, difference_chart
 from pipeline.report.slot_models import slot_model_table
+from pipeline.report.summary import summary_markdown
 from pipeline.report.tables import (
     COLUMNS,
     SUITE_TITLES,
@@ -48,7 +49,13 @@ from pipeline.report.tables import (
 
 
 def _machine() -> str:
-    return f"{platform.machine()}, {os.cpu_count()} CPU cores, {platform.system()}"
+    model = ""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
+                 if line.startswith("model name")]  # fmt: skip
+        model = f"{names[0]}, " if names else ""
+    return f"{model}{platform.machine()}, {os.cpu_count()} CPU cores, {platform.system()}"
 
 
 def _inline_png(path: Path) -> str:
@@ -292,4 +299,7 @@ def build_report(
                                      f"<style>{style}</style></head>"
                                      f"<body>{''.join(body)}</body></html>")  # fmt: skip
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    main_suite, main_root = next(iter(evals.items()))
+    block = summary_markdown(main_suite, main_root, settings, f"{header} ({title})")
+    (out / "summary.md").write_text(block)
     return metrics

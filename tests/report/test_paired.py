@@ -232,3 +232,22 @@ def test_the_report_marks_cells_where_every_pair_agreed(tmp_path):
     assert cells["Textures"]["hi"] == pytest.approx(wilson_upper_of_none(10), abs=1e-4)
     md = (tmp_path / "report" / "report.md").read_text()
     assert f"]{AGREED_MARK}; P=0.50" in md and "Wilson score bound" in md
+
+
+def test_the_readme_block_comes_from_the_report(tmp_path):
+    from pipeline.report.summary import BEGIN, END, splice
+
+    root = tmp_path / "eval"
+    for seed in (0, 1):
+        write_eval(root, "global", seed, rows("global", lambda t, c, s, i: i < 3, seeds=(seed,)))
+        write_eval(root, "slots", seed, rows("slots", lambda t, c, s, i: i < 9, seeds=(seed,)))
+    settings = ReportConfig(reference="global", resamples=200)
+    build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    block = (tmp_path / "report" / "summary.md").read_text()
+    assert block.startswith("MetaWorld, ") and "| slots | **+0.60 [" in block
+    assert "Intervals resample the 2 policy seeds" in block
+    readme = f"# title\n\n{BEGIN}\nold numbers\n{END}\nafter\n"
+    spliced = splice(readme, block)
+    assert "old numbers" not in spliced and block in spliced and spliced.endswith(f"{END}\nafter\n")
+    with pytest.raises(InputError, match="results:begin"):
+        splice("# no markers\n", block)
