@@ -199,7 +199,7 @@ train:
 
 evaluate:
   conditions: [id, distractors-easy, distractors-hard, textures, lighting]
-  episodes_per_task: 3   # x 3 tasks x 3 seeds: 27 paired episodes per condition (time budget)
+  episodes_per_task: 3   # x 3 tasks x 3 seeds: 27 scenes per condition, each seed its own (time budget)
   horizon: 200
   envs: 12          # env slots: every task x episode of a condition at once, one encoder batch
   workers: 2

@@ -341,6 +341,7 @@ def report(
 
 
 @app.command("readme-results")
+@clear_errors
 def readme_results(
     report_dir: Annotated[
         Path, typer.Option("--report", help="A report folder (its summary.md).")

@@ -75,7 +75,8 @@ class Env(Protocol):
     entities: tuple[str, ...]  # names of segmentation ids 0..E-1 (0 is background)
 
     def reset(self, seed: int) -> np.ndarray:
-        """Start the episode determined by `seed`; returns the state (S,)."""
+        """Start the episode determined by `seed`; returns the state (S,). A suite with bundled
+        start states (`Suite.start_states`) also takes `start=i`, the one to begin from."""
         ...
 
     def step(self, action: np.ndarray) -> Step:

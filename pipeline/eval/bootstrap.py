@@ -4,12 +4,14 @@ An evaluation has two sources of chance: the training run (the policy seed) and 
 starts in (its task layout, condition draw and start state, all fixed by the rollout seed). The
 episodes of one stratum (task, condition) form a grid of policy seeds x scene slots. A resample
 draws policy seeds with replacement, once for every stratum (a seed is one training run over all
-tasks), then scenes with replacement within each stratum, keeping all episodes of a scene
-together: `crossed` grids share their scenes across policy seeds (column c is one scene for every
-row), `nested` grids give every policy seed its own scenes (scenes are drawn per drawn seed).
-A paired difference is one grid of encoder-minus-reference outcomes on the same cells, so both
-encoders get the same seeds and scenes. Where every outcome of every stratum of a column agrees,
-resampling has no spread; that interval is a Wilson bound on each stratum's scenes (`agreed`).
+tasks), then scenes with replacement, keeping all episodes of a scene together: `crossed` grids
+share their scenes across policy seeds (column c is one scene for every row), `nested` grids give
+every policy seed its own scenes (scenes are drawn per drawn seed). A scene rolled out under
+several conditions of its task (the same rollout seeds) is one unit for all of them: the strata
+of a task that hold the same cells share one draw. A paired difference is one grid of
+encoder-minus-reference outcomes on the same cells, so both encoders get the same seeds and
+scenes. Where every outcome of every stratum of a column agrees, resampling has no spread; that
+interval is a Wilson bound on each stratum's scenes per policy seed (`agreed`).
 Shape legend: R resamples, S strata, P policy seeds, C scene slots per seed.
 """
 
@@ -50,9 +52,24 @@ class Design:
     cells: list[list[list[Cell]]]  # per stratum and row: (policy seed, rollout seed) per column
 
     @property
+    def groups(self) -> list[int]:
+        """Per stratum, its scene group: strata of one task holding the same cells (the same
+        scenes under several conditions) share one group and so one scene draw."""
+        found: dict[tuple, int] = {}
+        keys = [(s[0], str(c)) for s, c in zip(self.strata, self.cells, strict=True)]
+        return [found.setdefault(key, len(found)) for key in keys]
+
+    @property
     def scenes(self) -> list[int]:
-        """Distinct scenes per stratum: C when crossed, P x C when nested."""
-        return [g.shape[1] if self.crossed else g.size for g in self.grids]
+        """Scenes per policy seed in each stratum (C): the n of the Wilson bound, which does not
+        count one training run's episodes as independent of each other."""
+        return [g.shape[1] for g in self.grids]
+
+    def distinct_scenes(self, weights: np.ndarray) -> int:
+        """Distinct scenes behind the strata `weights` uses (a scene under several conditions
+        counts once): C per scene group when crossed, P x C when nested."""
+        used = {g: grid for g, grid, w in zip(self.groups, self.grids, weights, strict=True) if w}
+        return sum(grid.shape[1] if self.crossed else grid.size for grid in used.values())
 
     def minus(self, other: Design) -> Design:
         """The paired difference grid; both designs must hold the same cells."""
@@ -107,7 +124,7 @@ def resampled_means(
     scenes: bool = True,
 ) -> np.ndarray:
     """(R, S) stratum means of resampled designs; `seeds` / `scenes` False keeps that level
-    fixed (to see how much of the spread each level carries)."""
+    fixed."""
     n_seeds = len(design.seeds)
     picked = (
         rng.integers(0, n_seeds, (resamples, n_seeds))
@@ -115,14 +132,15 @@ def resampled_means(
         else np.broadcast_to(np.arange(n_seeds), (resamples, n_seeds))
     )  # (R, P)
     means = np.empty((resamples, len(design.grids)))  # (R, S)
-    for s, grid in enumerate(design.grids):
+    draws: dict[int, np.ndarray] = {}  # scene group -> its (R, 1 or P, C) scene draw
+    for s, (grid, group) in enumerate(zip(design.grids, design.groups, strict=True)):
         rows = grid[picked]  # (R, P, C)
-        n_scenes = grid.shape[1]
         if not scenes:
             means[:, s] = rows.mean((1, 2))
             continue
+        n_scenes = grid.shape[1]
         shape = (resamples, 1, n_scenes) if design.crossed else (resamples, n_seeds, n_scenes)
-        columns = rng.integers(0, n_scenes, shape)
+        columns = draws.setdefault(group, rng.integers(0, n_scenes, shape))
         means[:, s] = np.take_along_axis(rows, np.broadcast_to(columns, rows.shape), 2).mean((1, 2))
     return means
 
@@ -184,17 +202,28 @@ def intervals(
     return found
 
 
-def variance_shares(
+def seed_variance_share(
     design: Design, weights: dict[str, np.ndarray], resamples: int, rng: np.random.Generator
-) -> dict[str, dict[str, float]]:
-    """name -> the bootstrap variance of `means @ w` with only policy seeds resampled (`seed`)
-    and with only scenes resampled (`scene`), and the seed level's share of their sum."""
-    by_seed = resampled_means(design, resamples, rng, scenes=False)
-    by_scene = resampled_means(design, resamples, rng, seeds=False)
+) -> dict[str, float]:
+    """name -> the share of the estimate's variance that the training runs carry, by moments:
+    each policy seed's own estimate T_p (its rows alone) varies across seeds by its training
+    run and by its scenes; the scenes' part, v_p, is a scene-only bootstrap of T_p, so the runs'
+    part is var(T_p) - mean(v_p), at least 0, and the share is that over var(T_p) in total. It
+    reads each seed's scenes as its own (the evaluate stage's design); with scenes shared across
+    seeds it is a lower bound. NaN with one policy seed."""
+    n_seeds = len(design.seeds)
+    if n_seeds < 2:
+        return {name: float("nan") for name in weights}
+    per_seed = np.stack([[g[p].mean() for g in design.grids] for p in range(n_seeds)])  # (P, S)
+    within = []
+    for p in range(n_seeds):
+        one = Design(design.strata, [design.seeds[p]], [g[p : p + 1] for g in design.grids],
+                     True, [c[p : p + 1] for c in design.cells])  # fmt: skip
+        within.append(resampled_means(one, resamples, rng, seeds=False))  # (R, S)
     out = {}
     for name, w in weights.items():
-        seed_var, scene_var = float(np.var(by_seed @ w)), float(np.var(by_scene @ w))
-        total = seed_var + scene_var
-        out[name] = {"seed": seed_var, "scene": scene_var,
-                     "seed_share": seed_var / total if total > 0 else float("nan")}  # fmt: skip
+        between = float(np.var(per_seed @ w, ddof=1))
+        scenes = float(np.mean([np.var(m @ w) for m in within]))
+        runs = max(0.0, between - scenes)
+        out[name] = runs / (runs + scenes) if runs + scenes > 0 else float("nan")
     return out

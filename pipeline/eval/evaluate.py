@@ -52,9 +52,11 @@ def jobs_for(
 ) -> list[Job]:
     """Every task x episode index, with evaluation seeds. Each policy seed rolls out in scenes of
     its own (a scene is never shared by two training runs of one encoder: more distinct scenes
-    per condition), and every encoder's policy seed i in the same ones (episodes pair up). With
-    `start_states` (a suite's bundled starts per task), episode i begins from start i: each once
-    before any repeats, more episodes than starts only with `repeat_starts`."""
+    per condition), and every encoder's policy seed i in the same ones (episodes pair up); a
+    task's scenes are the same under every condition. With `start_states` (a suite's bundled
+    starts per task), policy seed p's episode i begins from start (p E + i) mod n, E the episodes
+    per task: each start once per policy seed before any repeats, and other starts for other
+    seeds while there are enough; more episodes than starts only with `repeat_starts`."""
     jobs = []
     for t in tasks:
         starts = start_states(t) if start_states is not None else 0
@@ -66,7 +68,8 @@ def jobs_for(
             )
         for i in range(cfg.episodes_per_task):
             seed = seed_for("eval", cfg.seed, t, i, policy_seed=policy_seed)
-            jobs.append(Job(t, i, seed, i % starts if starts else -1))
+            start = (policy_seed * cfg.episodes_per_task + i) % starts if starts else -1
+            jobs.append(Job(t, i, seed, start))
     return jobs
 
 

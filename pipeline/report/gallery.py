@@ -96,7 +96,8 @@ def condition_gallery(
     if not tasks or not conditions:
         raise InputError(f"a gallery needs tasks and conditions, got {tasks!r} x {conditions!r}")
     single = replace(settings, cameras=(camera,), segmentation=False)
-    seeds = {t: seed_for(SPLIT_OF_POOL[pool], seed, t, 0) for t in tasks}
+    rollout = {"policy_seed": 0} if SPLIT_OF_POOL[pool] == "eval" else {}  # as policy seed 0's
+    seeds = {t: seed_for(SPLIT_OF_POOL[pool], seed, t, 0, **rollout) for t in tasks}
     frames = [[first_frame(t, c, single, pool, seeds[t], suite) for c in conditions] for t in tasks]
     found = SUITES.get(suite)
     labels = [found.aliases(found.canonical_task(t)) if found.aliases else t for t in tasks]

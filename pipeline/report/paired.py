@@ -25,7 +25,7 @@ from pipeline.eval.bootstrap import (
     percentile_intervals,
     point_means,
     resampled_means,
-    variance_shares,
+    seed_variance_share,
 )
 from pipeline.eval.columns import column_weights, task_weights
 from pipeline.report.tables import markdown_grid
@@ -140,7 +140,7 @@ def paired_differences(
     found = intervals(diff, weights, confidence, resamples, rng, differences=True)
     apart = resampled_means(mine, resamples, rng) - resampled_means(ref, resamples, rng)  # (R, S)
     unpaired = percentile_intervals(point_means(diff), apart, weights, confidence)
-    shares = variance_shares(diff, weights, resamples, rng)
+    shares = seed_variance_share(diff, weights, resamples, rng)
     wins = np.array([np.mean(g > 0) + 0.5 * np.mean(g == 0) for g in diff.grids])  # (S,)
     return {
         c: Comparison(
@@ -148,9 +148,9 @@ def paired_differences(
             float(wins @ w),
             int(sum(g.size for g, x in zip(diff.grids, w, strict=True) if x)),
             unpaired[c],
-            int(sum(n for n, x in zip(diff.scenes, w, strict=True) if x)),
+            diff.distinct_scenes(w),
             len(diff.seeds),
-            shares[c]["seed_share"],
+            shares[c],
         )
         for c, w in weights.items()
     }

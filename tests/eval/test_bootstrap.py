@@ -8,7 +8,7 @@ import pytest
 from scipy.special import expit
 
 from pipeline.errors import InputError
-from pipeline.eval.bootstrap import design_of, intervals, resampled_means, variance_shares
+from pipeline.eval.bootstrap import design_of, intervals, resampled_means, seed_variance_share
 from pipeline.eval.columns import column_weights
 
 TASKS = ("a", "b", "c")
@@ -20,31 +20,36 @@ SD_SEED, SD_SCENE, SD_SCENE_ENCODER = 0.25, 1.5, 0.7
 DELTA, BASE = 0.6, np.linspace(-1.5, 1.0, len(TASKS) * len(CONDITIONS))
 
 
-def simulate(rng: np.random.Generator, nested: bool) -> tuple[list[dict], list[dict]]:
-    """Episode rows of an encoder and the reference; `nested`: each policy seed its own scenes."""
+def simulate(
+    rng: np.random.Generator, nested: bool, sd_seed: float = SD_SEED
+) -> tuple[list[dict], list[dict]]:
+    """Episode rows of an encoder and the reference, in the evaluate stage's design: a task's
+    scenes are the same under every condition; `nested`: each policy seed its own scenes (the
+    stage's), else the same scenes for every seed (evaluations before it)."""
     encoder, reference = [], []
-    offsets = rng.normal(0, SD_SEED, (2, SEEDS))  # (encoder / reference, P)
-    strata = [(t, c) for t in TASKS for c in CONDITIONS]
-    for s, (task, condition) in enumerate(strata):
-        slots = SEEDS * SCENES if nested else SCENES
-        shared = rng.normal(0, SD_SCENE, slots)
+    offsets = rng.normal(0, sd_seed, (2, SEEDS))  # (encoder / reference, P)
+    slots = SEEDS * SCENES if nested else SCENES
+    for t, task in enumerate(TASKS):
+        shared = rng.normal(0, SD_SCENE, slots)  # a scene's difficulty, under every condition
         own = rng.normal(0, SD_SCENE_ENCODER, (2, slots))
-        for p in range(SEEDS):
-            for j in range(SCENES):
-                k = p * SCENES + j if nested else j
-                for e, out in enumerate((encoder, reference)):
-                    logit = BASE[s] + DELTA * (e == 0) + offsets[e, p] + shared[k] + own[e, k]
-                    success = rng.random() < expit(logit)
-                    out.append({"task": task, "condition": condition, "seed": 1000 + k,
-                                "policy_seed": p, "success": success})  # fmt: skip
+        for c, condition in enumerate(CONDITIONS):
+            s = t * len(CONDITIONS) + c
+            for p in range(SEEDS):
+                for j in range(SCENES):
+                    k = p * SCENES + j if nested else j
+                    for e, out in enumerate((encoder, reference)):
+                        logit = BASE[s] + DELTA * (e == 0) + offsets[e, p] + shared[k] + own[e, k]
+                        success = rng.random() < expit(logit)
+                        out.append({"task": task, "condition": condition, "seed": 1000 + k,
+                                    "policy_seed": p, "success": success})  # fmt: skip
     return encoder, reference
 
 
-def true_difference(column: str) -> float:
+def true_difference(column: str, sd_seed: float = SD_SEED) -> float:
     """The column's expected encoder-minus-reference success, by Monte Carlo over every level."""
     rng = np.random.default_rng(99)
     n = 400_000
-    sd = np.hypot(np.hypot(SD_SEED, SD_SCENE), SD_SCENE_ENCODER)  # the levels add on the logit
+    sd = np.hypot(np.hypot(sd_seed, SD_SCENE), SD_SCENE_ENCODER)  # the levels add on the logit
     z = rng.normal(0, sd, (2, n))
     strata = [(t, c) for t in TASKS for c in CONDITIONS]
     w = column_weights(strata)[column]
@@ -63,12 +68,14 @@ def old_interval(encoder: list[dict], reference: list[dict], w: np.ndarray, rng)
     return tuple(np.quantile(means @ w, [0.025, 0.975]))
 
 
-def coverage(nested: bool, datasets: int = 500, column: str = "Overall") -> tuple[float, float]:
+def coverage(
+    nested: bool, datasets: int = 500, column: str = "Overall", sd_seed: float = SD_SEED
+) -> tuple[float, float]:
     """(new, old) share of 95% intervals that hold the true difference."""
     rng = np.random.default_rng(7 if nested else 8)
-    truth, new_hits, old_hits = true_difference(column), 0, 0
+    truth, new_hits, old_hits = true_difference(column, sd_seed), 0, 0
     for _ in range(datasets):
-        encoder, reference = simulate(rng, nested)
+        encoder, reference = simulate(rng, nested, sd_seed)
         diff = design_of(encoder).minus(design_of(reference))
         w = column_weights(diff.strata)
         found = intervals(diff, {column: w[column]}, 0.95, 1000, rng, differences=True)[column]
@@ -89,6 +96,26 @@ def test_two_level_intervals_cover_a_known_difference(nested):
     assert old < new - 0.03  # the episode-level method is overconfident on the same data
 
 
+def test_three_seeds_cannot_see_a_large_training_run_effect():
+    """What the intervals do not cover (docs/pipeline.md): seed effects of sd 0.8 on the logit."""
+    new, old = coverage(True, datasets=300, sd_seed=0.8)
+    print(f"\n95% coverage with a large seed effect (300 simulated evaluations): two-level "
+          f"{new:.3f}, episode bootstrap {old:.3f}")  # fmt: skip
+    assert old < new < 0.92
+
+
+@pytest.mark.parametrize("sd_seed,low,high", [(0.0, 0.0, 0.15), (1.5, 0.5, 1.0)])
+def test_the_training_runs_share_of_the_variance_follows_the_seed_effect(sd_seed, low, high):
+    rng = np.random.default_rng(3)
+    shares = []
+    for _ in range(40):
+        encoder, reference = simulate(rng, True, sd_seed)
+        diff = design_of(encoder).minus(design_of(reference))
+        w = {"Overall": column_weights(diff.strata)["Overall"]}
+        shares.append(seed_variance_share(diff, w, 300, rng)["Overall"])
+    assert low <= float(np.median(shares)) <= high
+
+
 def rows(success, seeds=(0, 1), scenes=(10, 11, 12), nested=False):
     return [{"task": "t", "condition": "id", "seed": c + (100 * p if nested else 0),
              "policy_seed": p, "success": success(p, c)}
@@ -101,7 +128,8 @@ def test_the_grid_knows_shared_and_own_scenes():
         design_of(rows(lambda p, c: 0, nested=True)),
     )
     assert shared.crossed and not own.crossed
-    assert shared.grids[0].shape == (2, 3) and shared.scenes == [3] and own.scenes == [6]
+    assert shared.grids[0].shape == (2, 3) and shared.scenes == own.scenes == [3]
+    assert shared.distinct_scenes(np.ones(1)) == 3 and own.distinct_scenes(np.ones(1)) == 6
     np.testing.assert_array_equal(shared.grids[0], [[1, 0, 0], [1, 0, 0]])
 
 
@@ -121,12 +149,21 @@ def test_scenes_move_whole_and_seeds_are_resampled():
     rng = np.random.default_rng(0)
     assert np.ptp(resampled_means(by_seed, 500, rng, seeds=False)) == 0
     assert np.ptp(resampled_means(by_seed, 500, rng, scenes=False)) > 0
-    shares = variance_shares(by_seed, {"all": np.ones(1)}, 500, rng)
-    assert shares["all"]["seed_share"] == pytest.approx(1.0)
+    assert seed_variance_share(by_seed, {"all": np.ones(1)}, 500, rng)["all"] == 1.0
     # scene 10 always succeeds, for every seed: resampled means are multiples of 1/3, never 1/6
     by_scene = design_of(rows(lambda p, c: c == 10))
     means = resampled_means(by_scene, 2000, rng)[:, 0]
     assert np.allclose((means * 3) % 1, 0)
-    assert variance_shares(by_scene, {"all": np.ones(1)}, 500, rng)["all"][
-        "seed_share"
-    ] == pytest.approx(0, abs=1e-12)
+
+
+def test_a_scene_under_several_conditions_is_one_unit():
+    """The same scenes under id and lighting: one draw for both, so a column averaging them
+    moves as the scenes do (a scene that succeeds under both conditions stays one unit)."""
+    both = rows(lambda p, c: c == 10) + [
+        {**r, "condition": "lighting"} for r in rows(lambda p, c: c == 10)
+    ]
+    design = design_of(both)
+    assert design.groups == [0, 0]
+    means = resampled_means(design, 2000, np.random.default_rng(1))
+    np.testing.assert_array_equal(means[:, 0], means[:, 1])
+    assert design.distinct_scenes(np.ones(2)) == 3

@@ -32,6 +32,9 @@ def test_bundled_starts_are_each_used_once_before_any_repeat():
         jobs_for(("a",), CFG, 0, start_states=lambda task: 3)
     again = jobs_for(("a",), dataclasses.replace(CFG, repeat_starts=True), 0, lambda task: 3)
     assert [j.start for j in again] == [0, 1, 2, 0, 1]
+    # the next policy seed takes the next starts: 10 distinct in 2 seeds x 5 rollouts of 50
+    seeds = [jobs_for(("a",), CFG, p, lambda task: 50) for p in (0, 1)]
+    assert len({j.start for jobs in seeds for j in jobs}) == 10
 
 
 def test_libero_names_its_fifty_evaluation_starts():
