@@ -109,13 +109,19 @@ def write_eval(root, encoder, seed, episodes):
                                                      "conditions": conditions}))  # fmt: skip
 
 
-def test_report_builds_the_difference_table(tmp_path):
+def two_encoder_report(tmp_path):
+    """A report of `global` (3 of 10 succeed) and `slots` (9 of 10), 2 seeds; its metrics."""
     root = tmp_path / "eval"
     for seed in (0, 1):
         write_eval(root, "global", seed, rows("global", lambda t, c, s, i: i < 3, seeds=(seed,)))
         write_eval(root, "slots", seed, rows("slots", lambda t, c, s, i: i < 9, seeds=(seed,)))
     settings = ReportConfig(reference="global", resamples=200)
-    metrics = build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    return build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+
+
+def test_report_builds_the_difference_table(tmp_path):
+    metrics = two_encoder_report(tmp_path)
+    root = tmp_path / "eval"
     slots = metrics["metaworld"]["difference_vs_reference"]["encoders"]["slots"]
     assert slots["ID"]["difference"] == pytest.approx(0.6) and slots["ID"]["lo"] > 0
     assert slots["ID"]["p_improvement"] == pytest.approx(0.8)
@@ -237,12 +243,7 @@ def test_the_report_marks_cells_where_every_pair_agreed(tmp_path):
 def test_the_readme_block_comes_from_the_report(tmp_path):
     from pipeline.report.summary import BEGIN, END, splice
 
-    root = tmp_path / "eval"
-    for seed in (0, 1):
-        write_eval(root, "global", seed, rows("global", lambda t, c, s, i: i < 3, seeds=(seed,)))
-        write_eval(root, "slots", seed, rows("slots", lambda t, c, s, i: i < 9, seeds=(seed,)))
-    settings = ReportConfig(reference="global", resamples=200)
-    build_report({"metaworld": root}, tmp_path / "report", [], "test", settings=settings)
+    two_encoder_report(tmp_path)
     block = (tmp_path / "report" / "summary.md").read_text()
     assert block.startswith("MetaWorld, ") and "| slots | **+0.60 [" in block
     assert "Intervals resample the 2 policy seeds" in block
