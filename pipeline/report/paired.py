@@ -218,14 +218,15 @@ def units_note(table: dict[str, dict[str, Comparison]]) -> str:
     text = (
         f"Intervals resample the {seeds} policy seeds (training runs) and, within each task and "
         f"condition, the scenes (all episodes of a scene together; {scenes} distinct scenes "
-        "behind an Overall cell), the same ones for both encoders."
+        "behind an Overall cell, a scene under several conditions counted once), the same ones "
+        "for both encoders."
     )
     if shares:
         share = float(np.median(shares))
-        level = "policy seeds" if share > 0.5 else "scenes"
+        level = "training runs (policy seeds)" if share > 0.5 else "scenes"
         text += (
-            f" The {level} carry most of the variance: the seed level holds {share:.0%} of "
-            "it in the median Overall cell."
+            f" The {level} carry most of the variance: the runs' share, by moments, is "
+            f"{share:.0%} in the median Overall cell."
         )
     return text
 
