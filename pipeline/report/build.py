@@ -127,9 +127,10 @@ def _policy_section(
 
 
 def _suite_section(
-    suite: str, root: Path, out: Path, settings: ReportConfig
-) -> tuple[list[str], list[str], list[Path], dict[str, Any]]:
-    """One suite's part of the report: Markdown lines, HTML parts, charts and metrics."""
+    suite: str, root: Path, out: Path, settings: ReportConfig, header: str
+) -> tuple[list[str], list[str], list[Path], dict[str, Any], str]:
+    """One suite's part of the report: Markdown lines, HTML parts, charts, metrics and its
+    README results block."""
     summaries = load_summaries(root)
     name = SUITE_TITLES.get(suite, suite)
     general, tasks = generalization_table(summaries), per_task_table(summaries)
@@ -192,7 +193,8 @@ def _suite_section(
         else {"encoders": comparison_metrics(paired),
               "median_width_ratio": median_width_ratio(paired)}
     )  # fmt: skip
-    return md, body, charts, metrics
+    block = summary_markdown(name, general, paired, columns, settings, header)
+    return md, body, charts, metrics, block
 
 
 def _slot_models_section(
@@ -257,9 +259,14 @@ def build_report(
     general = {suite: generalization_table(found) for suite, found in summaries.items()}
     environments = environment_table(general)
     env_columns = list(dict.fromkeys(c for row in environments.values() for c in row))
-    md_parts, html_parts, charts, metrics = [], [], [], {}
+    scale = "; ".join(_suite_scale(suite, found) for suite, found in summaries.items())
+    header = f"{date.today().isoformat()}, {_machine()}; {scale}"
+    md_parts, html_parts, charts, metrics, blocks = [], [], [], {}, []
     for suite, root in evals.items():
-        md, body, suite_charts, metrics[suite] = _suite_section(suite, root, out, settings)
+        md, body, suite_charts, metrics[suite], block = _suite_section(
+            suite, root, out, settings, f"{header} ({title})"
+        )
+        blocks.append(block)
         md_parts += md
         html_parts += body
         charts += suite_charts
@@ -270,8 +277,6 @@ def build_report(
         for v in sorted(root.glob("*/*/videos/*.mp4"))
         if not v.parent.parent.name.startswith(".")
     ]  # an unfinished evaluation's: skipped
-    scale = "; ".join(_suite_scale(suite, found) for suite, found in summaries.items())
-    header = f"{date.today().isoformat()}, {_machine()}; {scale}"
     env_title = "Success per environment, in distribution (mean ± std over seeds)"
     slots_md, slots_html = _slot_models_section(slot_scores or {}, general)
     md = [f"# {title}", "", header, "", f"## {env_title}", "",
@@ -299,7 +304,5 @@ def build_report(
                                      f"<style>{style}</style></head>"
                                      f"<body>{''.join(body)}</body></html>")  # fmt: skip
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    main_suite, main_root = next(iter(evals.items()))
-    block = summary_markdown(main_suite, main_root, settings, f"{header} ({title})")
-    (out / "summary.md").write_text(block)
+    (out / "summary.md").write_text(blocks[0])  # the main suite's
     return metrics

@@ -6,32 +6,25 @@ their two-level intervals, under one line saying where and when they were measur
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from pipeline.config import ReportConfig
 from pipeline.errors import InputError
-from pipeline.report.paired import (
-    agreed_note,
-    compare_to_reference,
-    difference_markdown,
-    load_episodes,
-    units_note,
-)
-from pipeline.report.tables import COLUMNS, SUITE_TITLES, generalization_table, load_summaries
+from pipeline.report.paired import Comparison, agreed_note, difference_markdown, units_note
 from pipeline.report.tables import markdown as mean_std_markdown
 
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 
-def summary_markdown(suite: str, root: Path, settings: ReportConfig, header: str) -> str:
-    """The results block of one suite's evaluations under `root`."""
-    general = generalization_table(load_summaries(root))
-    columns = [c for c in COLUMNS if any(c in row for row in general.values())]
-    name = SUITE_TITLES.get(suite, suite)
+def summary_markdown(
+    name: str,
+    general: dict[str, dict[str, tuple[float, float]]],
+    paired: dict[str, dict[str, Comparison]] | None,
+    columns: list[str],
+    settings: ReportConfig,
+    header: str,
+) -> str:
+    """The results block of one suite, from the tables its report section computed."""
     lines = [f"{name}, {header}. Mean ± std over policy seeds:", "",
              mean_std_markdown(general, columns)]  # fmt: skip
-    paired = compare_to_reference(load_episodes(root), settings.reference, settings.confidence,
-                                  settings.resamples)  # fmt: skip
     if paired:
         lines += ["", f"Minus {settings.reference} on paired episodes, {settings.confidence:.0%} "
                   f"intervals (bold: excludes 0). {units_note(paired)}{agreed_note(paired)}", "",
